@@ -1,0 +1,1 @@
+"""Analysis of results (metrics, finite-time signature)."""

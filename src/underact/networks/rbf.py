@@ -1,0 +1,99 @@
+"""Gaussian radial-basis-function network, eq. (11)-(13) of Ghommam & Chemori (2017).
+
+    varpi_i(z) = exp(-|z/s - c_i|^2 / sigma^2),  i = 1..M           (13)
+    varpi_bar(z) = [varpi_1, ..., varpi_M, 1]   (the 1 carries the bound delta_G)
+
+``s`` is an input scaling (velocities are an order of magnitude larger than
+angles). The paper fixes centres and spread "in the range of the input"
+(Remark 4) without values; the default is a grid of 3 levels {-1, 0, 1} per
+coordinate of z scaled by (1, 10, 1, 10), sigma = 1 (SPEC.md section 8).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RBFNetwork", "grid_centers"]
+
+
+def grid_centers(levels, n: int) -> np.ndarray:
+    """All points of the tensor grid ``levels^n``, shape (len(levels)**n, n)."""
+    levels = np.asarray(levels, dtype=np.float64).ravel()
+    if levels.size == 0 or not np.all(np.isfinite(levels)):
+        raise ValueError("rbf levels: need at least one finite level")
+    return np.array(list(itertools.product(levels, repeat=n)), dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class RBFNetwork:
+    """Gaussian RBF regressor with a bias term (eq. 13).
+
+    Attributes
+    ----------
+    centers : tuple of tuples
+        Centres c_i in scaled coordinates, shape (M, n). M may be 0 (bias only).
+    sigma : float
+        Spread (> 0).
+    input_scale : tuple
+        Divisors s applied to z before the Gaussians (> 0 each).
+    """
+
+    centers: tuple  # (M, n), scaled coordinates
+    sigma: float = 1.0  # spread, same units as the scaled input
+    input_scale: tuple = (1.0, 10.0, 1.0, 10.0)  # z is divided by this before (13)
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.centers, dtype=np.float64)
+        n = len(self.input_scale)
+        if c.size and (c.ndim != 2 or c.shape[1] != n):
+            raise ValueError(f"rbf centers: expected shape (M, {n}), got {c.shape}")
+        if not np.all(np.isfinite(c)):
+            raise ValueError("rbf centers: must be finite")
+        if not (math.isfinite(self.sigma) and self.sigma > 0):
+            raise ValueError(f"rbf sigma: must be finite and > 0, got {self.sigma!r}")
+        s = np.asarray(self.input_scale, dtype=np.float64)
+        if not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise ValueError(f"rbf input_scale: every entry must be finite and > 0, got {s}")
+
+    @classmethod
+    def grid(cls, n: int = 4, levels=(-1.0, 0.0, 1.0), sigma: float = 1.0,
+             input_scale=None) -> RBFNetwork:
+        """Centres on the tensor grid ``levels^n`` (the default: 3^4 = 81 nodes)."""
+        if input_scale is None:
+            input_scale = tuple(1.0 if i % 2 == 0 else 10.0 for i in range(n))
+        c = grid_centers(levels, n)
+        return cls(centers=tuple(map(tuple, c)), sigma=float(sigma),
+                   input_scale=tuple(float(v) for v in input_scale))
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_scale)
+
+    @property
+    def n_nodes(self) -> int:
+        """M, the number of Gaussian nodes (the bias is extra)."""
+        return len(self.centers)
+
+    @property
+    def n_weights(self) -> int:
+        """M + 1: Gaussian nodes plus the bias (length of Theta_hat)."""
+        return self.n_nodes + 1
+
+    def centers_array(self) -> np.ndarray:
+        return np.asarray(self.centers, dtype=np.float64).reshape(self.n_nodes, self.n_inputs)
+
+    def features(self, z) -> np.ndarray:
+        """varpi_bar(z) of eq. (13) with the bias appended, shape (..., M + 1)."""
+        z = np.asarray(z, dtype=np.float64)
+        zs = z / np.asarray(self.input_scale)
+        d2 = np.sum((zs[..., None, :] - self.centers_array()) ** 2, axis=-1)
+        phi = np.exp(-d2 / self.sigma**2)
+        return np.concatenate([phi, np.ones(z.shape[:-1] + (1,))], axis=-1)
+
+    def to_dict(self) -> dict:
+        return {"centers": [list(c) for c in self.centers], "sigma": self.sigma,
+                "input_scale": list(self.input_scale)}

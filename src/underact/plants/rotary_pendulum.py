@@ -1,0 +1,298 @@
+"""Rotary inverted (Furuta) pendulum, eq. (60)-(61) of Ghommam & Chemori (2017).
+
+State (eq. 60), ``x = [theta, theta_dot, phi, phi_dot]``:
+
+=====  ===========  ======  =============================================
+index  name         unit    meaning
+=====  ===========  ======  =============================================
+0      theta        rad     arm angle
+1      theta_dot    rad/s   arm angular velocity
+2      phi          rad     pendulum angle, 0 = upright
+3      phi_dot      rad/s   pendulum angular velocity
+=====  ===========  ======  =============================================
+
+Input ``u``: motor torque on the arm (N m). Disturbance ``F_d``: torque on the
+pendulum (N m). Manipulator form ``M(q) q'' + h(q, q') = B u + E F_d`` with
+``q = [theta, phi]``, ``B = [1, 0]``, ``E = [0, 1]`` and (SPEC.md section 2)
+
+    M(phi) = [[I + m L^2 + K s^2,  m l L c],
+              [m l L c,            J + m l^2]]
+
+``K = m l^2`` in the paper's reduced model (eq. 61, Quanser's workbook) and
+``K = J + m l^2`` for a slender rigid pendulum (Cazzolato & Prime, "On the
+dynamics of the Furuta pendulum", J. Control Sci. Eng. 2011; SPEC.md section 9).
+Viscous damping ``Dr theta_dot`` and ``Dp phi_dot`` is optional (0 in the paper).
+
+References: SPEC.md sections 2 and 9, PARAMETERS.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numba
+import numpy as np
+
+__all__ = [
+    "STATE_NAMES",
+    "MODELS",
+    "RotaryPendulumParams",
+    "RotaryPendulum",
+    "PLANT_PRESETS",
+    "plant_params",
+    "PAPER1_PERTURBATION",
+    "pendulum_accelerations",
+]
+
+STATE_NAMES = ("theta", "theta_dot", "phi", "phi_dot")
+MODELS = ("reduced", "rigid")
+
+
+@dataclass(frozen=True, slots=True)
+class RotaryPendulumParams:
+    """Physical parameters of a rotary pendulum (SI units).
+
+    Derived quantities (``a``, ``mgl``, ...) are properties, never stored.
+    """
+
+    m: float  # kg, pendulum mass
+    l: float  # m, pivot to the pendulum's centre of mass
+    J: float  # kg m^2, pendulum inertia about its centre of mass
+    L: float  # m, arm length (motor axis to pendulum pivot)
+    I: float  # kg m^2, arm inertia about the motor axis
+    g: float = 9.81  # m/s^2
+    Dr: float = 0.0  # N m s/rad, viscous damping of the arm
+    Dp: float = 0.0  # N m s/rad, viscous damping of the pendulum
+    model: str = "reduced"  # "reduced" (eq. 61) or "rigid" (SPEC.md section 9)
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        for f in ("m", "l", "J", "L", "I", "g"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
+                raise TypeError(f"{f}: expected a real number, got {type(v).__name__}")
+            if not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f"{f}: must be finite and > 0, got {v!r}")
+        for f in ("Dr", "Dp"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
+                raise TypeError(f"{f}: expected a real number, got {type(v).__name__}")
+            if not math.isfinite(v) or v < 0.0:
+                raise ValueError(f"{f}: must be finite and >= 0, got {v!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"model: must be one of {MODELS}, got {self.model!r}")
+
+    # ----- derived quantities -------------------------------------------------
+    @property
+    def a(self) -> float:
+        """``(J + m l^2)/(m l L)``: -b2/b4 = a / cos(phi) (SPEC.md section 3)."""
+        return (self.J + self.m * self.l**2) / (self.m * self.l * self.L)
+
+    @property
+    def mgl(self) -> float:
+        """Gravity torque scale ``m g l`` of the pendulum (N m)."""
+        return self.m * self.g * self.l
+
+    @property
+    def K(self) -> float:
+        """Coefficient of sin^2(phi) in M11: ``m l^2`` (reduced) or ``J + m l^2`` (rigid)."""
+        return self.m * self.l**2 if self.model == "reduced" else self.J + self.m * self.l**2
+
+    def perturbed(self, **factors: float) -> RotaryPendulumParams:
+        """A copy with fields multiplied by the given factors (e.g. ``m=1.25``)."""
+        names = {f.name for f in fields(self)}
+        for k, v in factors.items():
+            if k not in names or k in ("model", "name"):
+                raise ValueError(f"perturbed: unknown numeric field {k!r}")
+            if not math.isfinite(v) or v <= 0:
+                raise ValueError(f"perturbed: factor for {k} must be finite and > 0, got {v!r}")
+        new = {k: getattr(self, k) * v for k, v in factors.items()}
+        return replace(self, **new, name=f"{self.name} (perturbed)")
+
+    def as_array(self) -> np.ndarray:
+        """Packed float64 vector ``[m, l, J, L, I, g, Dr, Dp, K]`` used by compiled kernels."""
+        return np.array(
+            [self.m, self.l, self.J, self.L, self.I, self.g, self.Dr, self.Dp, self.K],
+            dtype=np.float64,
+        )
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+# --- parameter sets (PARAMETERS.md) -------------------------------------------------------------
+def _qube_servo_2(damping: bool) -> RotaryPendulumParams:
+    # Quanser QUBE-Servo 2: qube2_rotpen_param.m and the QUBE-Servo 2 user manual.
+    m = 0.024  # kg, pendulum mass (Quanser qube2_rotpen_param.m)
+    Lp = 0.129  # m, pendulum length (same)
+    mr = 0.095  # kg, arm mass (same)
+    Lr = 0.085  # m, arm length (same)
+    return RotaryPendulumParams(
+        m=m,
+        l=Lp / 2,  # pivot to centre of mass of a uniform rod
+        J=m * Lp**2 / 12,  # uniform rod about its centre: 3.328e-5 kg m^2
+        L=Lr,
+        I=mr * Lr**2 / 3,  # uniform rod about its end (motor axis): 2.288e-4 kg m^2
+        g=9.81,
+        Dr=0.0015 if damping else 0.0,  # N m s/rad, Quanser's older parameter file
+        Dp=0.0005 if damping else 0.0,  # N m s/rad, same
+        name="qube-servo-2",
+    )
+
+
+def _rotpen(damping: bool) -> RotaryPendulumParams:
+    # Quanser SRV02 + ROTPEN module: SRV02 / ROTPEN user manual.
+    return RotaryPendulumParams(
+        m=0.127,  # kg (ROTPEN manual)
+        l=0.156,  # m, pivot to centre of mass (same)
+        J=0.0012,  # kg m^2 about the centre of mass (same)
+        L=0.216,  # m, arm length (same)
+        I=9.98e-4 + 0.257 * 0.0619**2,  # = 1.98e-3 kg m^2 about the motor axis (from its table)
+        g=9.81,
+        Dr=0.0024 if damping else 0.0,  # Br, N m s/rad (same)
+        Dp=0.0024 if damping else 0.0,  # Bp, N m s/rad (same)
+        name="rotpen",
+    )
+
+
+PLANT_PRESETS = {"qube-servo-2": _qube_servo_2, "rotpen": _rotpen}
+
+# Scenario 1's fixed "uncertain plant" factors (PARAMETERS.md).
+PAPER1_PERTURBATION = {"m": 1.25, "l": 0.80, "J": 1.30, "L": 1.20, "I": 0.75}
+
+
+def plant_params(name: str = "qube-servo-2", *, damping: bool = False,
+                 model: str = "reduced") -> RotaryPendulumParams:
+    """Named parameter set of PARAMETERS.md (``qube-servo-2`` or ``rotpen``)."""
+    try:
+        factory = PLANT_PRESETS[name]
+    except KeyError:
+        raise ValueError(f"plant: unknown plant {name!r}; choose one of "
+                         f"{', '.join(PLANT_PRESETS)}") from None
+    p = factory(damping)
+    return replace(p, model=model) if model != "reduced" else p
+
+
+# --- the physics, written once ------------------------------------------------------------------
+def _accelerations(th_dot, phi, phi_dot, u, fd, m, l, J, L, I, g, Dr, Dp, K):
+    """Accelerations (theta'', phi'') in closed form, eq. (61) (general K, damping).
+
+    Pure arithmetic on its arguments: the same source serves numpy arrays (with
+    broadcasting) and, compiled by numba, scalars inside the simulation kernels.
+    """
+    s = np.sin(phi)
+    c = np.cos(phi)
+    mlL = m * l * L
+    Jp = J + m * l * l
+    M11 = I + m * L * L + K * s * s
+    M12 = mlL * c
+    # right-hand sides without the input: P on the arm, Q on the pendulum (SPEC.md section 2)
+    P = -2.0 * K * s * c * th_dot * phi_dot + mlL * s * phi_dot * phi_dot - Dr * th_dot
+    Q = fd + K * s * c * th_dot * th_dot + m * g * l * s - Dp * phi_dot
+    det = Jp * M11 - M12 * M12  # = the paper's Delta for K = m l^2
+    th_dd = (Jp * (P + u) - M12 * Q) / det  # f2 + b2 u   (eq. 61)
+    phi_dd = (M11 * Q - M12 * (P + u)) / det  # f4 + b4 u (eq. 61)
+    return th_dd, phi_dd
+
+
+pendulum_accelerations = numba.njit(cache=True, inline="always")(_accelerations)
+
+
+class RotaryPendulum:
+    """The rotary pendulum plant in manipulator form, with one ``dynamics`` function.
+
+    Every method takes states with extra leading batch axes, ``x.shape == (..., 4)``.
+    """
+
+    n_states = 4
+    n_inputs = 1
+    state_names = STATE_NAMES
+
+    def __init__(self, params: RotaryPendulumParams | None = None):
+        self.params = params if params is not None else plant_params("qube-servo-2")
+
+    def __repr__(self) -> str:
+        return f"RotaryPendulum({self.params!r})"
+
+    def _check_x(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape[-1:] != (4,):
+            raise ValueError(f"x: expected shape (..., 4) = [theta, theta_dot, phi, phi_dot], "
+                             f"got {x.shape}")
+        return x
+
+    # --- manipulator form ---------------------------------------------------------------------
+    def mass_matrix(self, x) -> np.ndarray:
+        """M(q) of eq. (1)-(3), shape (..., 2, 2)."""
+        p = self.params
+        x = self._check_x(x)
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        M = np.empty(x.shape[:-1] + (2, 2))
+        M[..., 0, 0] = p.I + p.m * p.L**2 + p.K * s**2
+        M[..., 0, 1] = M[..., 1, 0] = p.m * p.l * p.L * c
+        M[..., 1, 1] = p.J + p.m * p.l**2
+        return M
+
+    def bias(self, x) -> np.ndarray:
+        """h(q, q') (Coriolis, centrifugal, gravity, damping), shape (..., 2)."""
+        p = self.params
+        x = self._check_x(x)
+        thd, ph, phd = x[..., 1], x[..., 2], x[..., 3]
+        s, c = np.sin(ph), np.cos(ph)
+        h = np.empty(x.shape[:-1] + (2,))
+        h[..., 0] = 2 * p.K * s * c * thd * phd - p.m * p.l * p.L * s * phd**2 + p.Dr * thd
+        h[..., 1] = -p.K * s * c * thd**2 - p.m * p.g * p.l * s + p.Dp * phd
+        return h
+
+    def input_matrix(self, x) -> np.ndarray:
+        """B(q): the motor acts on the arm, shape (..., 2)."""
+        x = self._check_x(x)
+        B = np.zeros(x.shape[:-1] + (2,))
+        B[..., 0] = 1.0
+        return B
+
+    def disturbance_matrix(self, x) -> np.ndarray:
+        """E(q): F_d acts on the pendulum, shape (..., 2)."""
+        x = self._check_x(x)
+        E = np.zeros(x.shape[:-1] + (2,))
+        E[..., 1] = 1.0
+        return E
+
+    def energy(self, x) -> np.ndarray:
+        """Total energy ``q'^T M q' / 2 + m g l cos(phi)`` (J); constant when unforced and undamped."""
+        x = self._check_x(x)
+        M = self.mass_matrix(x)
+        qd = x[..., [1, 3]]
+        kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qd, M, qd)
+        return kinetic + self.params.mgl * np.cos(x[..., 2])
+
+    def input_gains(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(b2, b4) of eq. (60)-(61): d theta''/du and d phi''/du."""
+        p = self.params
+        x = self._check_x(x)
+        zero = np.zeros(x.shape[:-1])
+        a0 = _accelerations(zero, x[..., 2], zero, zero, zero, *p.as_array())
+        a1 = _accelerations(zero, x[..., 2], zero, zero + 1.0, zero, *p.as_array())
+        return a1[0] - a0[0], a1[1] - a0[1]
+
+    # --- dynamics -----------------------------------------------------------------------------
+    def dynamics(self, t, x, u, fd=0.0) -> np.ndarray:
+        """x' = f(t, x, u) of eq. (60): ``[theta', theta'', phi', phi'']``, shape (..., 4)."""
+        del t  # time-invariant; kept for the uniform signature f(t, x, u, ...)
+        x = self._check_x(x)
+        thdd, phdd = _accelerations(x[..., 1], x[..., 2], x[..., 3], np.asarray(u, float),
+                                    np.asarray(fd, float), *self.params.as_array())
+        return np.stack(np.broadcast_arrays(x[..., 1], thdd, x[..., 3], phdd), axis=-1)
+
+    def linearize(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of the linearization at the upright equilibrium x = 0, u = 0 (central differences)."""
+        eps = 1e-6
+        A = np.zeros((4, 4))
+        for j in range(4):
+            dx = np.zeros(4)
+            dx[j] = eps
+            A[:, j] = (self.dynamics(0, dx, 0.0) - self.dynamics(0, -dx, 0.0)) / (2 * eps)
+        B = ((self.dynamics(0, np.zeros(4), eps) - self.dynamics(0, np.zeros(4), -eps))
+             / (2 * eps))[:, None]
+        return A, B

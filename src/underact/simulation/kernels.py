@@ -1,0 +1,228 @@
+"""Compiled (numba) closed-loop kernels: plant (eq. 60-61) + normal form (eq. 7) + law (eq. 14, 51, 55).
+
+The plant's accelerations and the normal coordinates are the *same source* as the
+numpy reference (:func:`underact.plants.rotary_pendulum._accelerations`,
+:func:`underact.normal_forms.rotary_pendulum._normal_coordinates`), compiled.
+The controller law is a scalar-loop twin of
+:class:`underact.controllers.finite_time.FiniteTimeLaw`; tests assert that both
+agree to round-off.
+
+Integration is classical fixed-step RK4 on the joint state ``X = [x, Theta_hat]``
+(the adaptive weights are controller state, integrated with the plant). The
+stage-1 derivative at X_{k+1} is reused as stage 1 of the next step. Metrics are
+accumulated on every step (streaming), so a run needs O(1) memory beyond the
+decimated trajectory it is asked to keep.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..normal_forms.rotary_pendulum import normal_coordinates
+from ..plants.rotary_pendulum import pendulum_accelerations
+
+# controller kinds
+CTRL_NONE = 0
+CTRL_FINITE_TIME = 1
+
+# run status
+STATUS_RUNNING = 0
+STATUS_PHI_LIMIT = 1
+STATUS_NONFINITE = 2
+STATUS_THETA_OVERFLOW = 3
+
+STATUS_REASONS = {
+    STATUS_PHI_LIMIT: "|phi| reached pi/2 (normal form undefined)",
+    STATUS_NONFINITE: "non-finite state",
+    STATUS_THETA_OVERFLOW: "Theta_hat overflow",
+}
+
+# controller scalars packed in cp
+CP_SIGN, CP_BETA_N, CP_G_THETA, CP_TWO_S, CP_LAW, CP_LEAK, CP_GAMMA, CP_THETA_MAX, CP_A_NOM = range(9)
+N_CP = 9
+
+# metrics / carried state layout
+(M_STATUS, M_DIV_TIME, M_PEAK_U, M_ENERGY, M_ISE_TH, M_ISE_PH, M_LAST_EXCEED,
+ M_RESID_TH, M_RESID_PH, M_U_PREV, M_STEPS_DONE, M_N_SAVED) = range(12)
+N_METRICS = 12
+
+PHI_LIMIT = math.pi / 2
+
+
+@njit(cache=True)
+def _spow(x, p):
+    if x > 0.0:
+        return x**p
+    if x < 0.0:
+        return -((-x) ** p)
+    return 0.0
+
+
+@njit(cache=True)
+def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, beta_pow,
+                    centers, inv_scale, inv_sigma2, feat):
+    """Write X' into dX; return (u, status). status != 0 leaves dX undefined."""
+    ph = X[2]
+    if not (abs(ph) < PHI_LIMIT):
+        return np.nan, STATUS_PHI_LIMIT
+    u = 0.0
+    if ctrl_kind == CTRL_FINITE_TIME:
+        n = 4
+        z1, z2, z3, z4 = normal_coordinates(X[0], X[1], X[2], X[3], cp[CP_A_NOM])
+        # errors of eq. (14) on the scaled chain w = scale * z
+        e = z1 * scale[0]
+        e = _spow(z2 * scale[1], 1.0 / q[1]) + beta_pow[1] * e
+        e = _spow(z3 * scale[2], 1.0 / q[2]) + beta_pow[2] * e
+        e = _spow(z4 * scale[3], 1.0 / q[3]) + beta_pow[3] * e
+        # RBF features, eq. (13), and Theta^T varpi_bar
+        m_nodes = centers.shape[0]
+        s0 = z1 * inv_scale[0]
+        s1 = z2 * inv_scale[1]
+        s2 = z3 * inv_scale[2]
+        s3 = z4 * inv_scale[3]
+        th = 0.0
+        for i in range(m_nodes):
+            d0 = s0 - centers[i, 0]
+            d1 = s1 - centers[i, 1]
+            d2 = s2 - centers[i, 2]
+            d3 = s3 - centers[i, 3]
+            f = math.exp(-(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) * inv_sigma2)
+            feat[i] = f
+            th += X[n + i] * f
+        feat[m_nodes] = 1.0
+        th += X[n + m_nodes]
+        # control, eq. (51)
+        u = -cp[CP_SIGN] * (cp[CP_BETA_N] + th * cp[CP_G_THETA]) * _spow(e, q[n])
+        # adaptive law, eq. (55): |e_n|^{2S} (default) or the literal e_n^{q_{n+1}}
+        if cp[CP_LAW] == 0.0:
+            drive = abs(e) ** cp[CP_TWO_S]
+        else:
+            drive = _spow(e, q[n])
+        g = cp[CP_GAMMA]
+        leak = cp[CP_LEAK]
+        for i in range(m_nodes + 1):
+            dX[n + i] = g * (feat[i] * drive - leak * X[n + i])
+    fd = fd_amp * math.sin(fd_omega * t)
+    thdd, phdd = pendulum_accelerations(X[1], X[2], X[3], u, fd, pp[0], pp[1], pp[2], pp[3],
+                                        pp[4], pp[5], pp[6], pp[7], pp[8])
+    dX[0] = X[1]
+    dX[1] = thdd
+    dX[2] = X[3]
+    dX[3] = phdd
+    return u, STATUS_RUNNING
+
+
+@njit(cache=True)
+def run_segment(X, k_start, k_end, dt, save_every, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
+                q, beta_pow, centers, inv_scale, inv_sigma2, settle_tol, resid_start,
+                out_t, out_X, out_u, metrics):
+    """Advance X (in place) from step k_start to k_end; stream metrics; save every save_every.
+
+    ``metrics`` carries the running state between segments (layout M_*). On divergence
+    the status is set, X keeps the last good state and the loop stops.
+    """
+    nx = X.shape[0]
+    feat = np.empty(centers.shape[0] + 1)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    tmp = np.empty(nx)
+    n_saved = int(metrics[M_N_SAVED])
+    if k_start == 0:
+        u, st = closed_loop_rhs(0.0, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q,
+                                beta_pow, centers, inv_scale, inv_sigma2, feat)
+        if st != STATUS_RUNNING:
+            metrics[M_STATUS] = st
+            metrics[M_DIV_TIME] = 0.0
+            return
+        metrics[M_U_PREV] = u
+        metrics[M_PEAK_U] = abs(u)
+        if max(abs(X[0]), abs(X[2])) >= settle_tol:
+            metrics[M_LAST_EXCEED] = 0.0
+        out_t[0] = 0.0
+        out_X[0, :] = X
+        out_u[0] = u
+        n_saved = 1
+    else:
+        u, st = closed_loop_rhs(k_start * dt, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
+                                q, beta_pow, centers, inv_scale, inv_sigma2, feat)
+    half = 0.5 * dt
+    for k in range(k_start, k_end):
+        t = k * dt
+        for j in range(nx):
+            tmp[j] = X[j] + half * k1[j]
+        _, st = closed_loop_rhs(t + half, tmp, k2, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
+                                q, beta_pow, centers, inv_scale, inv_sigma2, feat)
+        if st == STATUS_RUNNING:
+            for j in range(nx):
+                tmp[j] = X[j] + half * k2[j]
+            _, st = closed_loop_rhs(t + half, tmp, k3, pp, fd_amp, fd_omega, ctrl_kind, cp,
+                                    scale, q, beta_pow, centers, inv_scale, inv_sigma2, feat)
+        if st == STATUS_RUNNING:
+            for j in range(nx):
+                tmp[j] = X[j] + dt * k3[j]
+            _, st = closed_loop_rhs(t + dt, tmp, k4, pp, fd_amp, fd_omega, ctrl_kind, cp,
+                                    scale, q, beta_pow, centers, inv_scale, inv_sigma2, feat)
+        t_new = (k + 1) * dt
+        if st == STATUS_RUNNING:
+            sixth = dt / 6.0
+            th2 = 0.0
+            finite = True
+            for j in range(nx):
+                v = X[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                tmp[j] = v
+                if not math.isfinite(v):
+                    finite = False
+                if j >= 4:
+                    th2 += v * v
+            if not finite:
+                st = STATUS_NONFINITE
+            elif math.sqrt(th2) > cp[CP_THETA_MAX]:
+                st = STATUS_THETA_OVERFLOW
+        if st == STATUS_RUNNING:
+            u_new, st = closed_loop_rhs(t_new, tmp, k1, pp, fd_amp, fd_omega, ctrl_kind, cp,
+                                        scale, q, beta_pow, centers, inv_scale, inv_sigma2, feat)
+            if st == STATUS_RUNNING and not math.isfinite(u_new):
+                st = STATUS_NONFINITE
+        if st != STATUS_RUNNING:
+            metrics[M_STATUS] = st
+            metrics[M_DIV_TIME] = t_new
+            metrics[M_STEPS_DONE] = k
+            # keep the last good state as the final sample
+            if n_saved == 0 or out_t[n_saved - 1] != t:
+                out_t[n_saved] = t
+                out_X[n_saved, :] = X
+                out_u[n_saved] = metrics[M_U_PREV]
+                n_saved += 1
+            metrics[M_N_SAVED] = n_saved
+            return
+        for j in range(nx):
+            X[j] = tmp[j]
+        u_prev = metrics[M_U_PREV]
+        metrics[M_ENERGY] += half * (u_prev * u_prev + u_new * u_new)  # trapezoid, int u^2 dt
+        au = abs(u_new)
+        if au > metrics[M_PEAK_U]:
+            metrics[M_PEAK_U] = au
+        metrics[M_U_PREV] = u_new
+        ath = abs(X[0])
+        aph = abs(X[2])
+        metrics[M_ISE_TH] += dt * X[0] * X[0]
+        metrics[M_ISE_PH] += dt * X[2] * X[2]
+        if max(ath, aph) >= settle_tol:
+            metrics[M_LAST_EXCEED] = t_new
+        if t_new >= resid_start:
+            if ath > metrics[M_RESID_TH]:
+                metrics[M_RESID_TH] = ath
+            if aph > metrics[M_RESID_PH]:
+                metrics[M_RESID_PH] = aph
+        if (k + 1) % save_every == 0:
+            out_t[n_saved] = t_new
+            out_X[n_saved, :] = X
+            out_u[n_saved] = u_new
+            n_saved += 1
+    metrics[M_STEPS_DONE] = k_end
+    metrics[M_N_SAVED] = n_saved
