@@ -65,11 +65,10 @@ def _spow(x, p):
 def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, beta_pow,
                     centers, inv_scale, inv_sigma2, feat):
     """Write X' into dX; return (u, status). status != 0 leaves dX undefined."""
-    ph = X[2]
-    if not (abs(ph) < PHI_LIMIT):
-        return np.nan, STATUS_PHI_LIMIT
     u = 0.0
     if ctrl_kind == CTRL_FINITE_TIME:
+        if not (abs(X[2]) < PHI_LIMIT):  # the normal form (eq. 7) needs |phi| < pi/2
+            return np.nan, STATUS_PHI_LIMIT
         n = 4
         z1, z2, z3, z4 = normal_coordinates(X[0], X[1], X[2], X[3], cp[CP_A_NOM])
         # errors of eq. (14) on the scaled chain w = scale * z

@@ -31,8 +31,12 @@ def rk4(f, x0, dt: float, n_steps: int, t0: float = 0.0) -> np.ndarray:
 
 
 def closed_loop_reference(plant: RotaryPendulumParams, controller: FiniteTimeController | None,
-                          x0, *, t_final: float, dt: float, disturbance=None):
-    """(t, X) of the closed loop by numpy RK4; X = [x, Theta_hat] at every step."""
+                          x0, *, t_final: float, dt: float, disturbance=None,
+                          X0=None):
+    """(t, X) of the closed loop by numpy RK4; X = [x, Theta_hat] at every step.
+
+    ``X0`` (optional) gives the whole initial state, adaptive weights included.
+    """
     model = RotaryPendulum(plant)
     n = int(round(t_final / dt))
     amp = 0.0 if disturbance is None else disturbance.amplitude
@@ -48,6 +52,7 @@ def closed_loop_reference(plant: RotaryPendulumParams, controller: FiniteTimeCon
         dth = controller.state_derivative(t, x, th)
         return np.concatenate([model.dynamics(t, x, u, fd), dth], axis=-1)
 
-    X0 = np.concatenate([np.asarray(x0, float),
-                         np.zeros(0) if controller is None else controller.initial_state()])
+    if X0 is None:
+        X0 = np.concatenate([np.asarray(x0, float),
+                             np.zeros(0) if controller is None else controller.initial_state()])
     return np.arange(n + 1) * dt, rk4(f, X0, dt, n)

@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+import underact as ua
+from underact.normal_forms import chain_coefficients, from_normal, input_gain, to_normal
+from underact.normal_forms.rotary_pendulum import normal_derivative
+from underact.plants import RotaryPendulum
+
+
+def states(rng, n=500):
+    return rng.uniform(-1, 1, size=(n, 4)) * np.array([3.0, 10.0, 1.5, 10.0])
+
+
+def test_round_trip(qube, rng):
+    x = states(rng)
+    np.testing.assert_allclose(from_normal(to_normal(x, qube), qube), x, rtol=0, atol=1e-12)
+    z = to_normal(x, qube)
+    np.testing.assert_allclose(to_normal(from_normal(z, qube), qube), z, rtol=1e-12, atol=1e-12)
+
+
+def test_z1_dot_is_z2(qube, qube_true, rng):
+    """z1' = z2 (d1 = 0) on any plant, for any input: a kinematic identity of eq. (7)."""
+    x = states(rng)
+    u = rng.normal(size=len(x))
+    for plant in (qube, qube_true):
+        zd = normal_derivative(x, RotaryPendulum(plant).dynamics(0, x, u), qube)
+        np.testing.assert_allclose(zd[:, 0], to_normal(x, qube)[:, 1], rtol=1e-12)
+        np.testing.assert_allclose(zd[:, 2], x[:, 3], rtol=0)
+
+
+def test_u_decoupled_from_z2_on_nominal(qube, rng):
+    """dz2'/du = 0 on the nominal plant (eq. 8), by finite differences."""
+    x = states(rng)
+    f = RotaryPendulum(qube).dynamics
+    du = 1e-3
+    zp = normal_derivative(x, f(0, x, du), qube)
+    zm = normal_derivative(x, f(0, x, -du), qube)
+    dz2_du = (zp[:, 1] - zm[:, 1]) / (2 * du)
+    dz4_du = (zp[:, 3] - zm[:, 3]) / (2 * du)
+    assert np.max(np.abs(dz2_du)) < 1e-9 * np.max(np.abs(dz4_du))
+    # and z4' = b4 u + f4, with b4 = phi_n of eq. (8)
+    np.testing.assert_allclose(dz4_du, input_gain(qube, x[:, 2]), rtol=1e-7)
+
+
+def test_u_not_decoupled_on_perturbed_plant(qube, qube_true, rng):
+    """Mismatch leaks u into z2': the unmatched uncertainty d2 the controller must absorb."""
+    x = states(rng, 20)
+    f = RotaryPendulum(qube_true).dynamics
+    dz = normal_derivative(x, f(0, x, 1.0), qube) - normal_derivative(x, f(0, x, 0.0), qube)
+    assert np.min(np.abs(dz[:, 1])) > 1.0
+
+
+def test_z2_dot_matches_spec_formula(qube, rng):
+    """z2' = Q/(mlL c) + a phi'^2 s / c^2 (SPEC.md section 3)."""
+    x = states(rng)
+    p = qube
+    zd = normal_derivative(x, RotaryPendulum(p).dynamics(0, x, 0.3), p)
+    s, c = np.sin(x[:, 2]), np.cos(x[:, 2])
+    Q = p.m * p.l**2 * s * c * x[:, 1] ** 2 + p.m * p.g * p.l * s
+    expected = Q / (p.m * p.l * p.L * c) + p.a * x[:, 3] ** 2 * s / c**2
+    np.testing.assert_allclose(zd[:, 1], expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("plant", ["qube-servo-2", "rotpen"])
+def test_chain_coefficients(plant):
+    p = ua.plant_params(plant)
+    a = chain_coefficients(p)
+    np.testing.assert_allclose(a, [1.0, p.g / p.L, 1.0], rtol=1e-7)
+    assert a[1] > 0  # sign of dz2'/dz3 at the origin (SPEC.md section 3)
+
+
+@pytest.mark.parametrize("phi", [np.pi / 2, -np.pi / 2, 2.0, -3.0])
+def test_outside_region_raises(qube, phi):
+    with pytest.raises(ua.NormalFormError, match=r"\|phi\| < pi/2"):
+        to_normal([0.0, 0.0, phi, 0.0], qube)
+    with pytest.raises(ua.NormalFormError):
+        from_normal([0.0, 0.0, phi, 0.0], qube)
+
+
+def test_nan_raises(qube):
+    with pytest.raises(ua.NormalFormError, match="nan"):
+        to_normal([0.0, np.nan, 0.1, 0.0], qube)
+
+
+def test_phi_n_negative_near_upright(qube):
+    assert input_gain(qube, 0.0) < 0
+    assert abs(input_gain(qube, 0.0)) == pytest.approx(3.6e3, rel=0.05)  # SPEC.md section 8

@@ -1,0 +1,201 @@
+import json
+
+import numpy as np
+import pytest
+
+import underact as ua
+from underact.plants import RotaryPendulum
+from underact.scenarios import SCENARIOS, run_scenario, simulate_from_config
+from underact.simulation.reference import closed_loop_reference
+
+
+@pytest.fixture(scope="module")
+def paper1_tuned():
+    return run_scenario("paper-1", controller="tuned")
+
+
+@pytest.fixture(scope="module")
+def paper1_paper():
+    return run_scenario("paper-1", controller="paper")
+
+
+@pytest.fixture(scope="module")
+def near_tuned():
+    return run_scenario("near-upright", controller="tuned")
+
+
+@pytest.fixture(scope="module")
+def paper2_tuned():
+    return run_scenario("paper-2", controller="tuned")
+
+
+def _one_step_compiled(plant, ctrl, X, dt, t=0.0):
+    from underact.simulation import kernels as K
+    from underact.simulation.simulate import pack_controller
+
+    kind, cp, scale, q, beta_pow, centers, inv_scale, inv_sigma2 = pack_controller(ctrl)
+    Xc = np.array(X, dtype=float)
+    k0 = int(round(t / dt))
+    out_t, out_X, out_u = np.zeros(3), np.zeros((3, Xc.size)), np.zeros(3)
+    metrics = np.zeros(K.N_METRICS)
+    metrics[K.M_N_SAVED] = 1
+    K.run_segment(Xc, k0, k0 + 1, dt, 1, plant.as_array(), 0.0, 2.0, kind, cp, scale, q,
+                  beta_pow, centers, inv_scale, inv_sigma2, 1e-3, 1e9, out_t, out_X, out_u,
+                  metrics)
+    assert metrics[K.M_STATUS] == 0
+    return Xc
+
+
+def test_compiled_step_matches_numpy_reference_along_trajectory(qube, qube_true,
+                                                                paper1_tuned):
+    """One RK4 step of the compiled kernel against the numpy reference, from states all along
+    the paper-1 trajectory (adaptive weights included): agreement to round-off."""
+    ctrl = ua.FiniteTimeController(ua.preset_design("tuned"), qube)
+    r = paper1_tuned
+    idx = np.unique(np.concatenate([np.arange(0, 400, 7), np.linspace(0, len(r.t) - 1, 60)
+                                    .astype(int)]))
+    for i in idx:
+        X = np.concatenate([r.x[i], r.theta_hat[i]])
+        _, ref = closed_loop_reference(qube_true, ctrl, r.x[i], t_final=1e-4, dt=1e-4, X0=X)
+        got = _one_step_compiled(qube_true, ctrl, X, 1e-4)
+        np.testing.assert_allclose(got, ref[1], rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("start,t_final", [("near-upright", 0.25), ("paper-1", 0.05)])
+def test_compiled_matches_numpy_reference(qube, qube_true, start, t_final):
+    """Compiled kernel against the independent float64 numpy closed loop over a trajectory.
+
+    The horizons stop before the closed loop's fastest eigenvalue leaves RK4's stability
+    interval at dt = 1e-4 (lambda dt ~ -4.2 at t = 0.306 s from near-upright, where round-off
+    is amplified a millionfold within a millisecond; SPEC.md section 8 reports the same from
+    60 degrees). Beyond them the runs are compared by outcomes (test below)."""
+    sc = SCENARIOS[start]
+    ctrl = ua.FiniteTimeController(ua.preset_design("tuned"), qube)
+    dt = 1e-4
+    res = ua.simulate(qube_true, ctrl, sc.x0, t_final=t_final, dt=dt, save_every=1)
+    t, X = closed_loop_reference(qube_true, ctrl, sc.x0, t_final=t_final, dt=dt)
+    scale = np.max(np.abs(X), axis=0)
+    err_x = np.max(np.abs(res.x - X[:, :4]) / scale[:4])
+    err_th = np.max(np.abs(res.theta_hat - X[:, 4:])) / max(1.0, np.max(np.abs(X[:, 4:])))
+    assert err_x < 1e-9 and err_th < 1e-9
+    u_ref = ctrl.control(0, X[:, :4], X[:, 4:])
+    assert np.max(np.abs(res.u - u_ref)) <= 1e-9 * np.max(np.abs(u_ref))
+
+
+def test_outcomes_converge_in_dt():
+    """Beyond the round-off horizon compare outcomes: halving dt changes the settling time by
+    under 1 ms and the peak torque and ||Theta_hat|| by under 0.1 %."""
+    a = run_scenario("paper-1", dt=1e-4)
+    b = run_scenario("paper-1", dt=5e-5)
+    assert abs(a.metrics.settling_time_s - b.metrics.settling_time_s) < 1e-3
+    assert a.metrics.peak_abs_u == pytest.approx(b.metrics.peak_abs_u, rel=1e-3)
+    assert a.metrics.final_theta_hat_norm == pytest.approx(b.metrics.final_theta_hat_norm,
+                                                           rel=1e-3)
+
+
+def test_tuned_settles_paper1(paper1_tuned):
+    m = paper1_tuned.metrics
+    assert m.settled and not m.diverged
+    assert 0 < m.settling_time_s < 3.0
+    tail = paper1_tuned.t >= m.settling_time_s
+    assert np.all(np.abs(paper1_tuned.x[tail][:, [0, 2]]) < 1e-3)
+
+
+def test_tuned_settles_near_upright(near_tuned):
+    m = near_tuned.metrics
+    assert m.settled and 0 < m.settling_time_s < 3.0
+    assert m.peak_abs_u < 0.5
+
+
+def test_paper_design_diverges_and_says_why(paper1_paper):
+    m = paper1_paper.metrics
+    assert m.diverged and not m.settled
+    assert m.divergence_reason in ("|phi| reached pi/2 (normal form undefined)",
+                                   "non-finite state", "Theta_hat overflow")
+    assert m.divergence_time_s < 0.1
+    r = paper1_paper
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
+    assert np.all(np.isfinite(r.theta_hat))
+    assert r.t[-1] < m.divergence_time_s
+
+
+def test_paper_gains_diverge_without_rbf(qube, qube_true):
+    """Cause 1 of SPEC.md section 8 alone: Gamma = 0 still diverges."""
+    d = ua.preset_design("paper").with_(gamma=0.0)
+    with pytest.warns(UserWarning):
+        ctrl = ua.FiniteTimeController(d, qube)
+    res = ua.simulate(qube_true, ctrl, SCENARIOS["near-upright"].x0, t_final=2.0)
+    assert res.metrics.diverged
+
+
+def test_paper2_bounded(paper2_tuned):
+    r = paper2_tuned
+    assert not r.metrics.diverged
+    last = r.t >= r.t[-1] - 2.0
+    assert np.max(np.abs(r.x[last, 2])) < 0.5
+    assert r.metrics.residual_phi == pytest.approx(np.max(np.abs(r.x[last, 2])), rel=0.01)
+    assert not r.metrics.settled  # an unmatched disturbance cannot be rejected to zero
+
+
+def test_theta_hat_nondecreasing(paper1_tuned, paper2_tuned):
+    for r in (paper1_tuned, paper2_tuned):
+        d = np.diff(r.theta_hat, axis=0)
+        assert np.all(d >= -1e-12 * np.max(np.abs(r.theta_hat)))
+        assert r.metrics.final_theta_hat_norm > 0
+
+
+def test_metrics_consistent_with_trajectory(paper1_tuned):
+    r = paper1_tuned
+    m = r.metrics
+    assert m.peak_abs_u >= np.max(np.abs(r.u))
+    energy = np.trapezoid(r.u**2, r.t)
+    assert m.control_energy == pytest.approx(energy, rel=0.05)
+    assert m.final_theta_hat_norm == pytest.approx(np.linalg.norm(r.theta_hat[-1]))
+    assert r.t[-1] == pytest.approx(10.0)
+    assert r.z.shape == r.x.shape
+
+
+def test_segmented_run_is_bit_identical(qube, qube_true):
+    """The progress bar runs the kernel in segments; results must not change."""
+    ctrl = ua.FiniteTimeController(ua.preset_design("tuned"), qube)
+    a = ua.simulate(qube_true, ctrl, SCENARIOS["paper-1"].x0, t_final=1.0)
+    b = ua.simulate(qube_true, ctrl, SCENARIOS["paper-1"].x0, t_final=1.0, progress=True)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.theta_hat, b.theta_hat)
+    assert a.metrics == b.metrics
+
+
+def test_rerun_from_saved_config(tmp_path, near_tuned):
+    near_tuned.save(tmp_path, "near")
+    cfg = json.loads((tmp_path / "near.json").read_text())["config"]
+    again = simulate_from_config(cfg)
+    np.testing.assert_array_equal(again.x, near_tuned.x)
+    assert again.metrics == near_tuned.metrics
+    data = np.load(tmp_path / "near.npz")
+    np.testing.assert_array_equal(data["x"], near_tuned.x)
+
+
+def test_bad_inputs(qube):
+    ctrl = ua.FiniteTimeController(ua.preset_design("tuned"), qube)
+    with pytest.raises(ua.NormalFormError, match="x0: phi"):
+        ua.simulate(qube, ctrl, [0, 0, 1.7, 0])
+    with pytest.raises(ua.ConfigError, match="^dt: must be finite and > 0"):
+        ua.simulate(qube, ctrl, [0, 0, 0.1, 0], dt=-1e-4)
+    with pytest.raises(ua.ConfigError, match="^t_final"):
+        ua.simulate(qube, ctrl, [0, 0, 0.1, 0], t_final=float("nan"))
+    with pytest.raises(ua.ConfigError, match="^x0: must be finite"):
+        ua.simulate(qube, ctrl, [0, np.nan, 0.1, 0])
+    with pytest.raises(ua.ConfigError, match="^x0: expected 4"):
+        ua.simulate(qube, ctrl, [0, 0.1])
+    with pytest.raises(ua.ConfigError, match="^save_every"):
+        ua.simulate(qube, ctrl, [0, 0, 0.1, 0], save_every=0)
+    with pytest.raises(ua.ConfigError, match="^scenario: unknown"):
+        run_scenario("paper-3")
+
+
+def test_open_loop_falls_and_tuned_holds(qube):
+    """Sanity: without control the upright pendulum falls; energy stays constant."""
+    res = ua.simulate(qube, None, [0, 0, 0.2, 0], t_final=1.0, save_every=100)
+    assert np.max(np.abs(res.x[:, 2])) > 1.0
+    E = RotaryPendulum(qube).energy(res.x)
+    assert np.ptp(E) < 1e-8 * abs(E[0])
