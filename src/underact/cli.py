@@ -79,8 +79,11 @@ def _markdown_table(rows: list[dict]) -> str:
     text = format_table(rows).splitlines()
     head = [c.strip() for c in _split_cols(text[0], text[1])]
     body = [[c.strip() for c in _split_cols(t, text[1])] for t in text[2:]]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
+    def esc(cells):
+        return [c.replace("|", "\\|") for c in cells]
+
+    lines = ["| " + " | ".join(esc(head)) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(esc(r)) + " |" for r in body]
     return "\n".join(lines)
 
 
