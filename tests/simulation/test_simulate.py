@@ -29,21 +29,14 @@ def paper2_tuned():
     return run_scenario("paper-2", controller="tuned")
 
 
-def _one_step_compiled(plant, ctrl, X, dt, t=0.0):
-    from underact.simulation import kernels as K
-    from underact.simulation.simulate import pack_controller
+def _one_step_compiled(plant, ctrl, X, dt):
+    from underact.simulation.engine import execute
 
-    kind, cp, scale, q, beta_pow, centers, inv_scale, inv_sigma2 = pack_controller(ctrl)
-    Xc = np.array(X, dtype=float)
-    k0 = int(round(t / dt))
-    out_t, out_X, out_u = np.zeros(3), np.zeros((3, Xc.size)), np.zeros(3)
-    metrics = np.zeros(K.N_METRICS)
-    metrics[K.M_N_SAVED] = 1
-    K.run_segment(Xc, k0, k0 + 1, dt, 1, plant.as_array(), 0.0, 2.0, kind, cp, scale, q,
-                  beta_pow, centers, inv_scale, inv_sigma2, 1e-3, 1e9, out_t, out_X, out_u,
-                  metrics)
-    assert metrics[K.M_STATUS] == 0
-    return Xc
+    raw = execute([plant], [ctrl], np.asarray(X, float)[None, :], fd_amp=0.0, fd_omega=2.0,
+                  t_final=dt, dt=dt, save_every=1, settle_tol=1e-3, residual_window=2.0,
+                  stop_hold=0.0)
+    assert raw.metrics[0, 0] == 0
+    return raw.X_final[0]
 
 
 def test_compiled_step_matches_numpy_reference_along_trajectory(qube, qube_true,

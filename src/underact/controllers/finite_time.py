@@ -104,8 +104,10 @@ class FiniteTimeDesign:
         d = dict(d)
         rbf = d.pop("rbf", None)
         if rbf is not None:
+            levels = rbf.get("levels")
             rbf = RBFNetwork(centers=tuple(map(tuple, rbf["centers"])), sigma=float(rbf["sigma"]),
-                             input_scale=tuple(rbf["input_scale"]))
+                             input_scale=tuple(rbf["input_scale"]),
+                             levels=None if levels is None else tuple(levels))
             d["rbf"] = rbf
         d["beta"] = tuple(d["beta"])
         return cls(**d)

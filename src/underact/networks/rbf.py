@@ -45,6 +45,12 @@ class RBFNetwork:
     centers: tuple  # (M, n), scaled coordinates
     sigma: float = 1.0  # spread, same units as the scaled input
     input_scale: tuple = (1.0, 10.0, 1.0, 10.0)  # z is divided by this before (13)
+    levels: tuple | None = None  # set when the centres are the tensor grid levels^n
+
+    @property
+    def is_grid(self) -> bool:
+        """Centres form the grid ``levels^n``: the Gaussians factor per coordinate."""
+        return self.levels is not None
 
     def __post_init__(self) -> None:
         c = np.asarray(self.centers, dtype=np.float64)
@@ -58,6 +64,8 @@ class RBFNetwork:
         s = np.asarray(self.input_scale, dtype=np.float64)
         if not np.all(np.isfinite(s)) or np.any(s <= 0):
             raise ValueError(f"rbf input_scale: every entry must be finite and > 0, got {s}")
+        if self.levels is not None and not np.array_equal(grid_centers(self.levels, n), c):
+            raise ValueError("rbf levels: centers must be the grid levels^n in product order")
 
     @classmethod
     def grid(cls, n: int = 4, levels=(-1.0, 0.0, 1.0), sigma: float = 1.0,
@@ -67,7 +75,8 @@ class RBFNetwork:
             input_scale = tuple(1.0 if i % 2 == 0 else 10.0 for i in range(n))
         c = grid_centers(levels, n)
         return cls(centers=tuple(map(tuple, c)), sigma=float(sigma),
-                   input_scale=tuple(float(v) for v in input_scale))
+                   input_scale=tuple(float(v) for v in input_scale),
+                   levels=tuple(float(v) for v in np.asarray(levels, float).ravel()))
 
     @property
     def n_inputs(self) -> int:
@@ -96,4 +105,5 @@ class RBFNetwork:
 
     def to_dict(self) -> dict:
         return {"centers": [list(c) for c in self.centers], "sigma": self.sigma,
-                "input_scale": list(self.input_scale)}
+                "input_scale": list(self.input_scale),
+                "levels": None if self.levels is None else list(self.levels)}

@@ -22,19 +22,24 @@ from ..errors import NormalFormError
 from ..plants.rotary_pendulum import RotaryPendulum, RotaryPendulumParams
 
 __all__ = ["to_normal", "from_normal", "normal_derivative", "chain_coefficients",
-           "input_gain", "PHI_LIMIT", "normal_coordinates"]
+           "input_gain", "PHI_LIMIT", "normal_coordinates_sc"]
 
 PHI_LIMIT = np.pi / 2  # |phi| < pi/2: where the normal form exists (SPEC.md section 3)
 
 
-def _normal_coordinates(th, thd, ph, phd, a):
-    """z of eq. (7) from x; pure arithmetic, shared by numpy and the compiled kernels."""
-    z1 = th + a * np.arctanh(np.sin(ph))
-    z2 = thd + a * phd / np.cos(ph)
+def _normal_coordinates_sc(th, thd, s, c, ph, phd, a):
+    """z of eq. (7) from x, given s = sin(phi), c = cos(phi); shared by numpy and the kernels."""
+    z1 = th + a * np.arctanh(s)
+    z2 = thd + a * phd / c
     return z1, z2, ph, phd
 
 
-normal_coordinates = numba.njit(cache=True, inline="always")(_normal_coordinates)
+def _normal_coordinates(th, thd, ph, phd, a):
+    """z of eq. (7) from x."""
+    return _normal_coordinates_sc(th, thd, np.sin(ph), np.cos(ph), ph, phd, a)
+
+
+normal_coordinates_sc = numba.njit(cache=True, inline="always")(_normal_coordinates_sc)
 
 
 def _check_region(phi, what: str = "x") -> None:

@@ -42,7 +42,7 @@ __all__ = [
     "PLANT_PRESETS",
     "plant_params",
     "PAPER1_PERTURBATION",
-    "pendulum_accelerations",
+    "pendulum_accelerations_sc",
 ]
 
 STATE_NAMES = ("theta", "theta_dot", "phi", "phi_dot")
@@ -175,14 +175,13 @@ def plant_params(name: str = "qube-servo-2", *, damping: bool = False,
 
 
 # --- the physics, written once ------------------------------------------------------------------
-def _accelerations(th_dot, phi, phi_dot, u, fd, m, l, J, L, I, g, Dr, Dp, K):
-    """Accelerations (theta'', phi'') in closed form, eq. (61) (general K, damping).
+def _accelerations_sc(th_dot, s, c, phi_dot, u, fd, m, l, J, L, I, g, Dr, Dp, K):
+    """Accelerations (theta'', phi'') in closed form, eq. (61), given s = sin(phi), c = cos(phi).
 
-    Pure arithmetic on its arguments: the same source serves numpy arrays (with
-    broadcasting) and, compiled by numba, scalars inside the simulation kernels.
+    General K (reduced or rigid model) and viscous damping. Pure arithmetic on its
+    arguments: the same source serves numpy arrays (with broadcasting) and, compiled by
+    numba, scalars inside the simulation kernels (which share sin/cos with the normal form).
     """
-    s = np.sin(phi)
-    c = np.cos(phi)
     mlL = m * l * L
     Jp = J + m * l * l
     M11 = I + m * L * L + K * s * s
@@ -196,7 +195,13 @@ def _accelerations(th_dot, phi, phi_dot, u, fd, m, l, J, L, I, g, Dr, Dp, K):
     return th_dd, phi_dd
 
 
-pendulum_accelerations = numba.njit(cache=True, inline="always")(_accelerations)
+def _accelerations(th_dot, phi, phi_dot, u, fd, m, l, J, L, I, g, Dr, Dp, K):
+    """Accelerations (theta'', phi'') of eq. (61) at pendulum angle phi."""
+    return _accelerations_sc(th_dot, np.sin(phi), np.cos(phi), phi_dot, u, fd, m, l, J, L, I, g,
+                             Dr, Dp, K)
+
+
+pendulum_accelerations_sc = numba.njit(cache=True, inline="always")(_accelerations_sc)
 
 
 class RotaryPendulum:
