@@ -2,6 +2,9 @@
 
     underact reproduce [--plant NAME] [--out DIR]    the paper's scenarios, table and figures
     underact run SCENARIO [--controller tuned|paper] [...]   one run
+    underact compare [SCENARIO...] [--plant] [--out DIR] [--u-max U]   all controllers
+    underact tune SCENARIO... --u-max U [--budget N] [--out FILE.toml]    gain search
+    underact bench [--runs N] [--t-final T] [--dt DT] [--json FILE]   engine benchmark
 """
 
 from __future__ import annotations
@@ -14,15 +17,13 @@ import time
 from pathlib import Path
 
 from ._version import __version__
-from .controllers.presets import CONTROLLER_PRESETS
 from .errors import UnderactError
 from .plants.rotary_pendulum import MODELS, PLANT_PRESETS
 from .scenarios import SCENARIOS
 
 __all__ = ["main", "format_table"]
 
-REPRODUCE_RUNS = [(s, c) for s in ("paper-1", "paper-2", "near-upright") for c in ("tuned",
-                                                                                     "paper")]
+REPRODUCE_SCENARIOS = ("paper-1", "paper-2", "near-upright")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -108,19 +109,23 @@ def cmd_reproduce(args) -> int:
     cfg_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results, rows = {}, []
-    for sc, ctrl in REPRODUCE_RUNS:
-        res = run_scenario(sc, plant=args.plant, controller=ctrl, dt=args.dt,
-                           t_final=args.t_final, progress=_progress(args))
-        results[(sc, ctrl)] = res
-        row = {"scenario": sc, "controller": ctrl, **res.summary()}
-        rows.append(row)
-        (cfg_dir / f"{sc}_{ctrl}.json").write_text(json.dumps(
-            {"config": res.config, "metrics": res.metrics.to_dict()}, indent=2))
+    main_ctrl = args.controller
+    for sc in REPRODUCE_SCENARIOS:
+        for key, ctrl in (("tuned", main_ctrl), ("paper", "paper")):
+            res = run_scenario(sc, plant=args.plant, controller=ctrl, dt=args.dt,
+                               t_final=args.t_final, progress=_progress(args))
+            results[(sc, key)] = res
+            name = res.config["controller_name"] if ctrl.endswith(".toml") else ctrl
+            row = {"scenario": sc, "controller": name, **res.summary()}
+            rows.append(row)
+            (cfg_dir / f"{sc}_{name}.json").write_text(json.dumps(
+                {"config": res.config, "metrics": res.metrics.to_dict()}, indent=2))
     summary = {"version": __version__, "plant": args.plant, "runs": rows}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    label = rows[0]["controller"]
     write_paper_figures(out, results[("paper-1", "tuned")], results[("paper-2", "tuned")], {
-        "near-upright, tuned": results[("near-upright", "tuned")],
-        "paper-1, tuned": results[("paper-1", "tuned")],
+        f"near-upright, {label}": results[("near-upright", "tuned")],
+        f"paper-1, {label}": results[("paper-1", "tuned")],
     })
     (out / "table.md").write_text(_markdown_table(rows) + "\n")
     wall = time.perf_counter() - t0
@@ -148,17 +153,120 @@ def cmd_run(args) -> int:
         res = run_scenario(args.scenario, plant=args.plant, controller=args.controller,
                            dt=args.dt, t_final=args.t_final, damping=args.damping,
                            model=args.model, progress=_progress(args),
-                           literal_disturbance=args.literal_disturbance)
-        name = f"{args.scenario}_{args.controller}"
+                           literal_disturbance=args.literal_disturbance, u_max=args.u_max)
+        name = f"{args.scenario}_{res.config['controller_name']}"
     row = {"scenario": res.config.get("scenario"), "controller": res.config.get(
         "controller_name"), **res.summary()}
     print(format_table([row]))
+    m = res.metrics
+    if m.saturated_fraction:
+        print(f"saturated {100 * m.saturated_fraction:.1f} % of the time")
+    if res.config.get("controller", {}).get("kind") == "finite-time":
+        from .analysis.finite_time import lemma1_bound
+        from .controllers.registry import controller_from_dict
+        from .plants.rotary_pendulum import RotaryPendulumParams
+
+        c = dict(res.config["controller"])
+        ctrl = controller_from_dict(c, RotaryPendulumParams(**c.pop("nominal_plant")))
+        print(lemma1_bound(res, ctrl).describe())
     if args.out:
         out = Path(args.out)
         res.save(out, name)
         fig = figure_states(res, "θ, φ")
         fig.savefig(out / f"{name}.png", dpi=120)
         print(f"wrote {out}/{name}.npz, {name}.json, {name}.png")
+    return 0
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
+        return v
+
+    return parse
+
+
+def cmd_bench(args) -> int:
+    from .bench import format_report, main_json, run_benchmark
+
+    report = run_benchmark(runs=args.runs, t_final=args.t_final, dt=args.dt,
+                           wall_cap=args.wall_cap, seed=args.seed, memory=not args.no_memory,
+                           log=lambda msg: print(msg, file=sys.stderr))
+    print(format_report(report))
+    if args.json:
+        main_json(report, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .analysis.compare import DEFAULT_PLANTS, DEFAULT_SCENARIOS, run_compare, write_compare
+    from .controllers.registry import CONTROLLER_NAMES
+
+    scenarios = args.scenarios or list(DEFAULT_SCENARIOS)
+    plants = [args.plant] if args.plant else list(DEFAULT_PLANTS)
+    controllers = list(CONTROLLER_NAMES) + list(args.controller or [])
+    t0 = time.perf_counter()
+    runs = run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
+                       t_final=args.t_final, progress=_progress(args))
+    write_compare(Path(args.out), runs)
+    print(format_compare([r.record() for r in runs]))
+    print(f"\nwrote {args.out}/compare.csv, compare.json, overlay_*.png, decay.png "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def format_compare(records: list[dict]) -> str:
+    cols = [("plant", "plant", None), ("scenario", "scenario", None),
+            ("controller", "controller", None), ("settled", "settled", None),
+            ("settling_time_s", "t_s (s)", ".4g"), ("peak_abs_u", "peak |u|", ".3g"),
+            ("control_energy", "∫u²", ".3g"), ("ise_theta", "ISE θ", ".3g"),
+            ("ise_phi", "ISE φ", ".3g"), ("residual_theta", "res |θ|", ".2g"),
+            ("residual_phi", "res |φ|", ".2g"), ("saturated_fraction", "sat", ".2f"),
+            ("lemma1_bound_s", "Lemma 1 T", ".3g")]
+    rows = []
+    for r in records:
+        row = [_fmt(r[k], f) if f else _fmt(r[k]) for k, _, f in cols]
+        if r["diverged"]:
+            row.append(f"diverged at {r['divergence_time_s']:.3g} s: {r['divergence_reason']}")
+        else:
+            row.append("")
+        rows.append(row)
+    heads = [h for _, h, _ in cols] + ["divergence"]
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(heads)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
+    return "\n".join(lines)
+
+
+def cmd_tune(args) -> int:
+    from .analysis.tune import tune
+    from .controllers.registry import save_design
+
+    res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
+               seed=args.seed, dt=args.dt, t_final=args.t_final,
+               log=lambda msg: print(msg, file=sys.stderr))
+    p = res.params
+    print(f"best design after {res.evaluations} evaluations: lambda = {p['lambda']:.4g} 1/s, "
+          f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}; beta = "
+          f"{[round(b, 4) for b in res.design.beta]}")
+    print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
+          f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
+    best = min(res.history, key=lambda h: h["score"])
+    print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} N·m")
+    out = Path(args.out)
+    save_design(out, res.design.with_(name=out.stem), meta={
+        "version": __version__, "plant": args.plant, "scenarios": list(args.scenarios),
+        "u_max": args.u_max if args.u_max is not None else "none", "budget": args.budget,
+        "seed": args.seed, "score": res.score, "start_score": res.start_score,
+        "feasible": res.feasible, **{k: v for k, v in p.items()}})
+    print(f"wrote {out} (use: underact run SCENARIO --controller {out})")
     return 0
 
 
@@ -181,6 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="run the paper's scenarios with both presets; "
                        "write table, summary.json, figures and configs")
     common(r)
+    r.add_argument("--controller", default="tuned", metavar="NAME|FILE",
+                   help="the repaired controller to run beside 'paper': a name or a .toml "
+                        "design file from 'underact tune' (default: %(default)s)")
     r.add_argument("--out", default="results", help="output directory (default: %(default)s)")
     r.set_defaults(func=cmd_reproduce)
 
@@ -188,8 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", nargs="?", choices=sorted(SCENARIOS), metavar="SCENARIO",
                    help=f"one of: {', '.join(SCENARIOS)}")
     common(s)
-    s.add_argument("--controller", default="tuned", choices=CONTROLLER_PRESETS,
-                   help="controller preset (default: %(default)s)")
+    s.add_argument("--controller", default="tuned", metavar="NAME|FILE",
+                   help="tuned, paper, lqr, backstepping, sliding-mode, or a .toml design "
+                        "file (default: %(default)s)")
+    s.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
+                   help="actuator saturation |u| <= U (N·m); none by default")
     s.add_argument("--damping", action="store_true", help="include viscous damping Dr, Dp")
     s.add_argument("--model", default="reduced", choices=MODELS,
                    help="pendulum model: eq. (61) or the slender rigid body (default: "
@@ -200,6 +314,57 @@ def build_parser() -> argparse.ArgumentParser:
                    help="re-run from a saved configuration (configs/*.json of reproduce)")
     s.add_argument("--out", default=None, help="write trajectory, config and a figure here")
     s.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("compare", help="every controller on every scenario, both plants: "
+                       "table, compare.csv/json, overlay and decay plots")
+    c.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help=f"scenarios (default: paper-1 paper-2 near-upright); one of "
+                        f"{', '.join(SCENARIOS)}")
+    c.add_argument("--plant", default=None, choices=sorted(PLANT_PRESETS),
+                   help="one plant (default: both)")
+    c.add_argument("--dt", type=_positive_float("--dt"), default=1e-4,
+                   help="RK4 step in seconds (default: %(default)g)")
+    c.add_argument("--t-final", type=_positive_float("--t-final"), default=None,
+                   help="simulated time in seconds (default: the scenario's, 10 s)")
+    c.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
+                   help="actuator saturation for every controller (N·m)")
+    c.add_argument("--controller", action="append", metavar="FILE",
+                   help="also compare this .toml design (repeatable)")
+    c.add_argument("--out", default="compare", help="output directory (default: %(default)s)")
+    c.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    c.set_defaults(func=cmd_compare)
+
+    t = sub.add_parser("tune", help="search lambda, spread and Gamma to minimise settling "
+                       "time subject to peak |u| <= U; write a design file")
+    t.add_argument("scenarios", nargs="+", metavar="SCENARIO", choices=sorted(SCENARIOS),
+                   help=f"one or more of {', '.join(SCENARIOS)}")
+    t.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
+                   help="limit on peak |u| (N·m)")
+    t.add_argument("--plant", default="qube-servo-2", choices=sorted(PLANT_PRESETS))
+    t.add_argument("--budget", type=_positive_int("--budget"), default=40,
+                   help="number of designs evaluated (default: %(default)s)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the initial simplex")
+    t.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
+    t.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
+    t.add_argument("--out", default="tuned-design.toml", help="design file to write "
+                   "(default: %(default)s)")
+    t.set_defaults(func=cmd_tune)
+
+    b = sub.add_parser("bench", help="benchmark the engine against numpy, solve_ivp and "
+                       "python-control on the same closed loop")
+    b.add_argument("--runs", type=_positive_int("--runs"), default=1000,
+                   help="runs in the batch (default: %(default)s)")
+    b.add_argument("--t-final", type=_positive_float("--t-final"), default=10.0,
+                   help="simulated seconds per run (default: %(default)g)")
+    b.add_argument("--dt", type=_positive_float("--dt"), default=1e-4,
+                   help="RK4 step (default: %(default)g)")
+    b.add_argument("--wall-cap", type=_positive_float("--wall-cap"), default=20.0,
+                   help="wall-time cap in seconds for each alternative (default: %(default)g)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random plants")
+    b.add_argument("--no-memory", action="store_true",
+                   help="skip the 10 000-run memory measurement")
+    b.add_argument("--json", default=None, metavar="FILE", help="also write the numbers here")
+    b.set_defaults(func=cmd_bench)
     return p
 
 

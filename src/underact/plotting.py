@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from .simulation.result import SimulationResult  # noqa: E402
 
 __all__ = ["figure_states", "figure_control_and_z", "figure_z_and_control", "figure_finite_time",
-           "write_paper_figures"]
+           "figure_overlay", "figure_decay", "write_paper_figures"]
 
 
 def _title(res: SimulationResult, what: str) -> str:
@@ -103,6 +103,47 @@ def figure_finite_time(results: dict[str, SimulationResult]):
     axes[0][0].set_ylabel("rad (log scale)")
     fig.suptitle("Finite-time signature: the error falls ever faster down to the floor set by dt",
                  fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def figure_overlay(results: dict[str, SimulationResult], title: str):
+    """theta, phi and u of several controllers on one scenario."""
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
+    for i, (name, res) in enumerate(results.items()):
+        style = {"color": f"C{i}", "lw": 1.2, "label": name + (" (diverged)" if
+                                                                res.metrics.diverged else "")}
+        axes[0].plot(res.t, res.x[:, 0], **style)
+        axes[1].plot(res.t, res.x[:, 2], **style)
+        axes[2].plot(res.t, res.u, **style)
+    axes[0].set_ylabel("θ (rad)")
+    axes[1].set_ylabel("φ (rad)")
+    axes[2].set_ylabel("u (N·m)")
+    axes[2].set_xlabel("t (s)")
+    axes[2].set_yscale("symlog", linthresh=1e-3)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def figure_decay(panels: dict[str, dict[str, SimulationResult]], scenario: str):
+    """log ||(theta, phi)|| against t for every controller: finite time drops, LQR is a line."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.5), squeeze=False)
+    for ax, (plant, results) in zip(axes[0], panels.items(), strict=True):
+        for i, (name, res) in enumerate(results.items()):
+            n = np.maximum(np.linalg.norm(res.x[:, [0, 2]], axis=1), 1e-16)
+            ax.semilogy(res.t, n, color=f"C{i}", lw=1.2, label=name)
+        ax.set_title(f"{scenario} on {plant}", fontsize=9)
+        ax.set_xlabel("t (s)")
+        ax.set_ylim(1e-12, 10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("‖(θ, φ)‖ (rad, log scale)")
+    fig.suptitle("Decay of the error: exponential (straight line) against finite time "
+                 "(ever steeper, down to the floor set by dt)", fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .controllers.baselines import Saturated
 from .controllers.finite_time import FiniteTimeController, FiniteTimeDesign
-from .controllers.presets import preset_design
+from .controllers.registry import controller_from_dict, make_controller
 from .errors import ConfigError
 from .plants.rotary_pendulum import PAPER1_PERTURBATION, RotaryPendulumParams, plant_params
 from .simulation.result import SimulationResult
@@ -79,7 +80,8 @@ def run_scenario(
     scenario: str | Scenario,
     *,
     plant: str = "qube-servo-2",
-    controller: str | FiniteTimeDesign = "tuned",
+    controller="tuned",
+    u_max: float | None = None,
     dt: float = 1e-4,
     t_final: float | None = None,
     damping: bool = False,
@@ -88,20 +90,29 @@ def run_scenario(
     progress: bool = False,
     literal_disturbance: bool = False,
 ) -> SimulationResult:
-    """Run one scenario on a named plant with a preset (or given) design.
+    """Run one scenario on a named plant with a named controller, a design or a controller.
 
+    ``controller`` is a name of :data:`CONTROLLER_NAMES` or a ``.toml`` design file, a
+    :class:`FiniteTimeDesign`, or a controller object built on the plant's nominal model.
+    ``u_max`` wraps the controller in actuator saturation.
     ``literal_disturbance`` replaces a scenario's scaled disturbance by the paper's
     literal 1 N m (only for scenarios that have a disturbance).
     """
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     nominal = plant_params(plant, damping=damping, model=model)
-    design = preset_design(controller, plant) if isinstance(controller, str) else controller
-    ctrl = FiniteTimeController(design, nominal, warn=False)
+    if isinstance(controller, str):
+        ctrl = make_controller(controller, plant, nominal, u_max=u_max)
+    elif isinstance(controller, FiniteTimeDesign):
+        ctrl = FiniteTimeController(controller, nominal, warn=False)
+        if u_max is not None:
+            ctrl = Saturated(ctrl, u_max)
+    else:  # a controller object, built on this plant's nominal parameters
+        ctrl = controller if u_max is None else Saturated(controller, u_max)
     dist = sc.disturbance(nominal)
     if literal_disturbance and (sc.disturbance_mgl or sc.disturbance_abs):
         dist = Disturbance(amplitude=1.0, omega=sc.omega)
-    info = {"scenario": sc.name, "plant_name": plant, "controller_name": design.name,
-            "label": f"{sc.name}/{design.name}"}
+    info = {"scenario": sc.name, "plant_name": plant, "controller_name": ctrl.name,
+            "label": f"{sc.name}/{ctrl.name}"}
     return simulate(sc.true_plant(nominal), ctrl, np.asarray(sc.x0, float),
                     t_final=sc.t_final if t_final is None else t_final, dt=dt,
                     disturbance=dist, save_every=save_every, progress=progress, info=info)
@@ -115,7 +126,7 @@ def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResu
         if cfg.get("controller") is not None:
             c = dict(cfg["controller"])
             nominal = RotaryPendulumParams(**c.pop("nominal_plant"))
-            ctrl = FiniteTimeController(FiniteTimeDesign.from_dict(c), nominal, warn=False)
+            ctrl = controller_from_dict(c, nominal)
         info = {k: cfg[k] for k in ("scenario", "plant_name", "controller_name") if k in cfg}
         return simulate(plant, ctrl, np.asarray(cfg["x0"], float), t_final=cfg["t_final"],
                         dt=cfg["dt"], disturbance=Disturbance(**cfg["disturbance"]),

@@ -46,7 +46,10 @@ def test_run_one_and_rerun_config(tmp_path, capsys):
 @pytest.mark.parametrize("argv,needle", [
     (["run", "paper-9"], "invalid choice"),
     (["run", "paper-1", "--dt", "-1"], "--dt must be finite and > 0"),
-    (["run", "paper-1", "--controller", "magic"], "invalid choice"),
+    (["run", "paper-1", "--controller", "magic"], "unknown controller 'magic'"),
+    (["compare", "paper-7"], "scenario: unknown scenario"),
+    (["tune", "paper-1", "--u-max", "0"], "--u-max must be finite and > 0"),
+    (["bench", "--runs", "0"], "--runs must be >= 1"),
     (["reproduce", "--plant", "segway"], "invalid choice"),
     (["run", "paper-1", "--t-final", "abc"], "--t-final must be a number"),
     (["run"], "give a SCENARIO or --config"),

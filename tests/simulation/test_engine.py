@@ -72,7 +72,8 @@ def test_divergence_in_a_batch_stops_only_that_run(setup):
     tuned = ctrl
     with pytest.raises(ua.ConfigError, match="same RBF"):
         simulate_batch(plants[:2], [tuned, ua.FiniteTimeController(
-            ua.preset_design("tuned").with_(rbf=RBFNetwork.grid(4, levels=(0.0,))), nom)],
+            ua.preset_design("tuned").with_(rbf=RBFNetwork.grid(4, levels=(-2.0, 0.0, 2.0))),
+            nom)],
             x0[:2], t_final=0.1)
     b = simulate_batch(plants[:2], [paper, tuned], x0[:2], t_final=1.0)
     assert b.diverged.tolist() == [True, False]

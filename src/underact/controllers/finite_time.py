@@ -103,11 +103,19 @@ class FiniteTimeDesign:
     def from_dict(cls, d: dict) -> FiniteTimeDesign:
         d = dict(d)
         rbf = d.pop("rbf", None)
+        d.pop("kind", None)
         if rbf is not None:
             levels = rbf.get("levels")
-            rbf = RBFNetwork(centers=tuple(map(tuple, rbf["centers"])), sigma=float(rbf["sigma"]),
-                             input_scale=tuple(rbf["input_scale"]),
-                             levels=None if levels is None else tuple(levels))
+            if "centers" not in rbf:
+                if levels is None:
+                    raise ConfigError("rbf: give centers or levels")
+                rbf = RBFNetwork.grid(len(rbf["input_scale"]), levels=tuple(levels),
+                                      sigma=float(rbf["sigma"]),
+                                      input_scale=tuple(rbf["input_scale"]))
+            else:
+                rbf = RBFNetwork(centers=tuple(map(tuple, rbf["centers"])),
+                                 sigma=float(rbf["sigma"]), input_scale=tuple(rbf["input_scale"]),
+                                 levels=None if levels is None else tuple(levels))
             d["rbf"] = rbf
         d["beta"] = tuple(d["beta"])
         return cls(**d)
@@ -228,6 +236,9 @@ class FiniteTimeController:
     @property
     def n_states(self) -> int:
         return self.law.n_weights
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, **self.design.to_dict()}
 
     def initial_state(self) -> np.ndarray:
         """Theta_hat(0) = 0 (eq. 55)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..controllers.baselines import Saturated
 from ..controllers.finite_time import FiniteTimeController
 from ..errors import ConfigError
 from ..plants.rotary_pendulum import RotaryPendulumParams
@@ -23,42 +24,75 @@ from .result import RunMetrics
 __all__ = ["simulate_batch", "BatchResult", "random_plants", "pack_controllers", "execute"]
 
 
-def pack_controllers(controllers: list[FiniteTimeController | None]):
-    """Per-run arrays the kernel reads, and the batch-wide RBF centres and grid levels."""
+def _kernel_kind(c) -> int:
+    if c is None:
+        return K.CTRL_NONE
+    return {"finite-time": K.CTRL_FINITE_TIME, "lqr": K.CTRL_LQR,
+            "sliding-mode": K.CTRL_SLIDING}[c.kind]
+
+
+def pack_controllers(controllers: list):
+    """Per-run arrays the kernel reads, and the batch-wide RBF centres and grid levels.
+
+    A :class:`Saturated` wrapper sets the run's u_max; the inner controller is packed.
+    """
     B = len(controllers)
-    kinds = {K.CTRL_NONE if c is None else K.CTRL_FINITE_TIME for c in controllers}
+    u_max = np.zeros(B)
+    inner = []
+    for b, c in enumerate(controllers):
+        if isinstance(c, Saturated):
+            u_max[b] = c.u_max
+            c = c.inner
+        inner.append(c)
+    kinds = {_kernel_kind(c) for c in inner}
     if len(kinds) != 1:
-        raise ConfigError("controllers: a batch must be all closed-loop or all open-loop")
+        raise ConfigError("controllers: every run of a batch must use the same kind of "
+                          "controller")
     kind = kinds.pop()
     CP = np.zeros((B, K.N_CP))
+    CP[:, K.CP_U_MAX] = u_max
     SCALE = np.ones((B, 4))
     Q = np.ones((B, 5))
     BETA_POW = np.zeros((B, 4))
     INV_SCALE = np.ones((B, 4))
     INV_SIGMA2 = np.ones(B)
-    if kind == K.CTRL_NONE:
-        return kind, CP, SCALE, Q, BETA_POW, np.zeros((0, 4)), np.zeros(0), INV_SCALE, INV_SIGMA2
-    first = controllers[0].design.rbf
-    for b, c in enumerate(controllers):
-        d, law = c.design, c.law
-        if d.rbf.centers != first.centers or d.rbf.levels != first.levels:
-            raise ConfigError("controllers: every run of a batch must use the same RBF centres")
-        CP[b, K.CP_SIGN] = law.phi_n_sign
-        CP[b, K.CP_BETA_N] = law.beta[-1] * law.g_beta
-        CP[b, K.CP_G_THETA] = law.g_theta
-        CP[b, K.CP_TWO_S] = 2.0 * d.S
-        CP[b, K.CP_LAW] = 0.0 if d.adaptive_law == "abs-2s" else 1.0
-        CP[b, K.CP_LEAK] = d.leak
-        CP[b, K.CP_GAMMA] = d.gamma
-        CP[b, K.CP_THETA_MAX] = d.theta_hat_max
-        CP[b, K.CP_A_NOM] = c.nominal.a
-        SCALE[b] = law.scale
-        Q[b] = law.q
-        BETA_POW[b] = law.beta_pow
-        INV_SCALE[b] = 1.0 / np.asarray(d.rbf.input_scale, float)
-        INV_SIGMA2[b] = 1.0 / d.rbf.sigma**2
-    centers = np.ascontiguousarray(first.centers_array())
-    levels = np.asarray(first.levels if first.is_grid else (), dtype=np.float64)
+    centers, levels = np.zeros((0, 4)), np.zeros(0)
+    if kind == K.CTRL_FINITE_TIME:
+        first = inner[0].design.rbf
+        centers = np.ascontiguousarray(first.centers_array())
+        levels = np.asarray(first.levels if first.is_grid else (), dtype=np.float64)
+    for b, c in enumerate(inner):
+        if kind == K.CTRL_LQR:
+            CP[b, K.CP_K0:K.CP_K0 + 4] = c.K
+        elif kind == K.CTRL_SLIDING:
+            CP[b, K.CP_SIGN] = c.phi_n_sign
+            CP[b, K.CP_G_THETA] = c.gain
+            CP[b, K.CP_A_NOM] = c.nominal.a
+            CP[b, K.CP_SM_C0:K.CP_SM_C0 + 3] = c.c
+            CP[b, K.CP_SM_K] = c.design.k
+            CP[b, K.CP_SM_ETA] = c.design.eta
+            CP[b, K.CP_SM_PHI] = c.design.phi
+            SCALE[b] = c.scale
+        elif kind == K.CTRL_FINITE_TIME:
+            d, law = c.design, c.law
+            if d.rbf.centers != inner[0].design.rbf.centers or \
+                    d.rbf.levels != inner[0].design.rbf.levels:
+                raise ConfigError("controllers: every run of a batch must use the same RBF "
+                                  "centres")
+            CP[b, K.CP_SIGN] = law.phi_n_sign
+            CP[b, K.CP_BETA_N] = law.beta[-1] * law.g_beta
+            CP[b, K.CP_G_THETA] = law.g_theta
+            CP[b, K.CP_TWO_S] = 2.0 * d.S
+            CP[b, K.CP_LAW] = 0.0 if d.adaptive_law == "abs-2s" else 1.0
+            CP[b, K.CP_LEAK] = d.leak
+            CP[b, K.CP_GAMMA] = d.gamma
+            CP[b, K.CP_THETA_MAX] = d.theta_hat_max
+            CP[b, K.CP_A_NOM] = c.nominal.a
+            SCALE[b] = law.scale
+            Q[b] = law.q
+            BETA_POW[b] = law.beta_pow
+            INV_SCALE[b] = 1.0 / np.asarray(d.rbf.input_scale, float)
+            INV_SIGMA2[b] = 1.0 / d.rbf.sigma**2
     return kind, CP, SCALE, Q, BETA_POW, centers, levels, INV_SCALE, INV_SIGMA2
 
 
@@ -173,6 +207,7 @@ def run_metrics(row: np.ndarray, theta_final: np.ndarray | None, t_reached: floa
         dt=dt,
         t_final=t_end,
         t_reached=float(t_reached),
+        saturated_fraction=float(row[K.M_SAT_TIME]) / t_reached if t_reached > 0 else 0.0,
     )
 
 
@@ -193,6 +228,7 @@ class BatchResult:
     residual_theta: np.ndarray  # nan after divergence or early exit
     residual_phi: np.ndarray
     t_reached: np.ndarray
+    saturated_fraction: np.ndarray  # fraction of [0, t_reached] with |u| clipped at u_max
     dt: float
     t_final: float
     t: np.ndarray | None = None  # (B, S) saved times (valid up to n_saved)
@@ -218,7 +254,8 @@ class BatchResult:
             divergence_reason=self.divergence_reason[i], ise_theta=float(self.ise_theta[i]),
             ise_phi=float(self.ise_phi[i]), residual_theta=opt(self.residual_theta),
             residual_phi=opt(self.residual_phi), dt=self.dt, t_final=self.t_final,
-            t_reached=float(self.t_reached[i]))
+            t_reached=float(self.t_reached[i]),
+            saturated_fraction=float(self.saturated_fraction[i]))
 
 
 def _nan(v):
@@ -274,6 +311,8 @@ def simulate_batch(
     if len(clist) != B:
         raise ConfigError(f"controllers: expected one controller or a list of {B}")
     closed = clist[0] is not None
+    if closed and len({c.n_states for c in clist}) != 1:
+        raise ConfigError("controllers: every run of a batch must have the same state size")
     if closed and np.any(np.abs(x0[:, 2]) >= K.PHI_LIMIT):
         raise ConfigError("x0: every phi must satisfy |phi| < pi/2, where the normal form "
                           "(eq. 7) and the controller are defined")
@@ -289,7 +328,8 @@ def simulate_batch(
                   residual_window=residual_window,
                   stop_hold=settle_hold if stop_on_settle else 0.0, progress=progress,
                   label="batch")
-    runs = [run_metrics(raw.metrics[b], raw.X_final[b, 4:] if closed else None,
+    has_w = closed and n_w > 0
+    runs = [run_metrics(raw.metrics[b], raw.X_final[b, 4:] if has_w else None,
                         raw.t[b, raw.n_saved[b] - 1], dt=raw.dt, n_steps=raw.n_steps,
                         settle_hold=settle_hold) for b in range(B)]
     keep = save_every is not None
@@ -307,6 +347,7 @@ def simulate_batch(
         residual_theta=np.array([_nan(r.residual_theta) for r in runs], float),
         residual_phi=np.array([_nan(r.residual_phi) for r in runs], float),
         t_reached=np.array([r.t_reached for r in runs]),
+        saturated_fraction=np.array([r.saturated_fraction for r in runs]),
         dt=raw.dt, t_final=raw.n_steps * raw.dt,
         t=raw.t if keep else None, x=raw.X[:, :, :4] if keep else None,
         theta_hat=raw.X[:, :, 4:] if keep else None, u=raw.u if keep else None,

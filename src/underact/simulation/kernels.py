@@ -26,7 +26,9 @@ from ..plants.rotary_pendulum import pendulum_accelerations_sc
 
 # controller kinds
 CTRL_NONE = 0
-CTRL_FINITE_TIME = 1
+CTRL_FINITE_TIME = 1  # eq. (14), (51), (55); tau = 0 gives asymptotic backstepping
+CTRL_LQR = 2  # u = -K x on the linearisation at upright
+CTRL_SLIDING = 3  # sliding mode on the scaled normal form, boundary layer
 
 # run status
 STATUS_RUNNING = 0
@@ -42,13 +44,16 @@ STATUS_REASONS = {
 }
 
 # controller scalars packed in cp
-CP_SIGN, CP_BETA_N, CP_G_THETA, CP_TWO_S, CP_LAW, CP_LEAK, CP_GAMMA, CP_THETA_MAX, CP_A_NOM = range(9)
-N_CP = 9
+(CP_SIGN, CP_BETA_N, CP_G_THETA, CP_TWO_S, CP_LAW, CP_LEAK, CP_GAMMA, CP_THETA_MAX, CP_A_NOM,
+ CP_U_MAX) = range(10)
+CP_K0 = 10  # LQR gains K[0..3] at CP_K0..CP_K0+3
+CP_SM_C0, CP_SM_C1, CP_SM_C2, CP_SM_K, CP_SM_ETA, CP_SM_PHI = range(10, 16)  # sliding mode
+N_CP = 16
 
 # metrics / carried state layout
 (M_STATUS, M_DIV_TIME, M_PEAK_U, M_ENERGY, M_ISE_TH, M_ISE_PH, M_LAST_EXCEED,
- M_RESID_TH, M_RESID_PH, M_U_PREV, M_STEPS_DONE, M_N_SAVED) = range(12)
-N_METRICS = 12
+ M_RESID_TH, M_RESID_PH, M_U_PREV, M_STEPS_DONE, M_N_SAVED, M_SAT_TIME, M_SAT_PREV) = range(14)
+N_METRICS = 14
 
 PHI_LIMIT = math.pi / 2
 _FM = {"contract", "reassoc", "nsz", "arcp"}
@@ -111,14 +116,37 @@ def _rbf_dot(X, n, s0, s1, s2, s3, centers, levels, inv_sigma2, feat, gbuf):
 @njit(cache=True, inline="always", fastmath=_FM)
 def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, beta_pow,
                     centers, levels, inv_scale, inv_sigma2, feat, gbuf):
-    """Write X' into dX; return (u, status). status != 0 leaves dX undefined."""
+    """Write X' into dX; return (u applied, saturated?, status).
+
+    status != 0 leaves dX undefined. Saturation (cp[CP_U_MAX] > 0) wraps every controller:
+    the plant receives clip(u, -u_max, u_max); the controller's own state is unaffected.
+    """
     u = 0.0
     ph = X[2]
     s = math.sin(ph)
     c = math.cos(ph)
-    if ctrl_kind == CTRL_FINITE_TIME:
-        if not (abs(ph) < PHI_LIMIT):  # the normal form (eq. 7) needs |phi| < pi/2
-            return np.nan, STATUS_PHI_LIMIT
+    if ctrl_kind != CTRL_NONE and not (abs(ph) < PHI_LIMIT):
+        # the normal form (eq. 7) needs |phi| < pi/2; for every controller the pendulum fell
+        return np.nan, False, STATUS_PHI_LIMIT
+    if ctrl_kind == CTRL_LQR:
+        u = -(cp[CP_K0] * X[0] + cp[CP_K0 + 1] * X[1] + cp[CP_K0 + 2] * X[2]
+              + cp[CP_K0 + 3] * X[3])
+    elif ctrl_kind == CTRL_SLIDING:
+        z1, z2, z3, z4 = normal_coordinates_sc(X[0], X[1], s, c, ph, X[3], cp[CP_A_NOM])
+        w1 = z1 * scale[0]
+        w2 = z2 * scale[1]
+        w3 = z3 * scale[2]
+        w4 = z4 * scale[3]
+        sigma = cp[CP_SM_C0] * w1 + cp[CP_SM_C1] * w2 + cp[CP_SM_C2] * w3 + w4
+        sat = sigma / cp[CP_SM_PHI]
+        if sat > 1.0:
+            sat = 1.0
+        elif sat < -1.0:
+            sat = -1.0
+        v = (cp[CP_SM_C0] * w2 + cp[CP_SM_C1] * w3 + cp[CP_SM_C2] * w4 + cp[CP_SM_K] * sigma
+             + cp[CP_SM_ETA] * sat)
+        u = -cp[CP_SIGN] * cp[CP_G_THETA] * v
+    elif ctrl_kind == CTRL_FINITE_TIME:
         n = 4
         z1, z2, z3, z4 = normal_coordinates_sc(X[0], X[1], s, c, ph, X[3], cp[CP_A_NOM])
         # errors of eq. (14) on the scaled chain w = scale * z
@@ -154,6 +182,15 @@ def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, bet
         else:
             for i in range(m1):
                 dX[n + i] = g * (feat[i] * drive - leak * X[n + i])
+    saturated = False
+    u_max = cp[CP_U_MAX]
+    if u_max > 0.0:
+        if u > u_max:
+            u = u_max
+            saturated = True
+        elif u < -u_max:
+            u = -u_max
+            saturated = True
     fd = fd_amp * math.sin(fd_omega * t) if fd_amp != 0.0 else 0.0
     thdd, phdd = pendulum_accelerations_sc(X[1], s, c, X[3], u, fd, pp[0], pp[1], pp[2], pp[3],
                                            pp[4], pp[5], pp[6], pp[7], pp[8])
@@ -161,7 +198,7 @@ def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, bet
     dX[1] = thdd
     dX[2] = X[3]
     dX[3] = phdd
-    return u, STATUS_RUNNING
+    return u, saturated, STATUS_RUNNING
 
 
 @njit(cache=True, fastmath=_FM)
@@ -184,13 +221,14 @@ def run_segment(X, k_start, k_end, dt, save_every, pp, fd_amp, fd_omega, ctrl_ki
     tmp = np.empty(nx)
     n_saved = int(metrics[M_N_SAVED])
     if k_start == 0:
-        u, st = closed_loop_rhs(0.0, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q,
+        u, sat0, st = closed_loop_rhs(0.0, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q,
                                 beta_pow, centers, levels, inv_scale, inv_sigma2, feat, gbuf)
         if st != STATUS_RUNNING:
             metrics[M_STATUS] = st
             metrics[M_DIV_TIME] = 0.0
             return
         metrics[M_U_PREV] = u
+        metrics[M_SAT_PREV] = 1.0 if sat0 else 0.0
         metrics[M_PEAK_U] = abs(u)
         if max(abs(X[0]), abs(X[2])) >= settle_tol:
             metrics[M_LAST_EXCEED] = 0.0
@@ -199,24 +237,24 @@ def run_segment(X, k_start, k_end, dt, save_every, pp, fd_amp, fd_omega, ctrl_ki
         out_u[0] = u
         n_saved = 1
     else:
-        u, st = closed_loop_rhs(k_start * dt, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
+        u, sat0, st = closed_loop_rhs(k_start * dt, X, k1, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
                                 q, beta_pow, centers, levels, inv_scale, inv_sigma2, feat, gbuf)
     half = 0.5 * dt
     for k in range(k_start, k_end):
         t = k * dt
         for j in range(nx):
             tmp[j] = X[j] + half * k1[j]
-        _, st = closed_loop_rhs(t + half, tmp, k2, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
+        _, _, st = closed_loop_rhs(t + half, tmp, k2, pp, fd_amp, fd_omega, ctrl_kind, cp, scale,
                                 q, beta_pow, centers, levels, inv_scale, inv_sigma2, feat, gbuf)
         if st == STATUS_RUNNING:
             for j in range(nx):
                 tmp[j] = X[j] + half * k2[j]
-            _, st = closed_loop_rhs(t + half, tmp, k3, pp, fd_amp, fd_omega, ctrl_kind, cp,
+            _, _, st = closed_loop_rhs(t + half, tmp, k3, pp, fd_amp, fd_omega, ctrl_kind, cp,
                                     scale, q, beta_pow, centers, levels, inv_scale, inv_sigma2, feat, gbuf)
         if st == STATUS_RUNNING:
             for j in range(nx):
                 tmp[j] = X[j] + dt * k3[j]
-            _, st = closed_loop_rhs(t + dt, tmp, k4, pp, fd_amp, fd_omega, ctrl_kind, cp,
+            _, _, st = closed_loop_rhs(t + dt, tmp, k4, pp, fd_amp, fd_omega, ctrl_kind, cp,
                                     scale, q, beta_pow, centers, levels, inv_scale, inv_sigma2, feat, gbuf)
         t_new = (k + 1) * dt
         if st == STATUS_RUNNING:
@@ -232,7 +270,7 @@ def run_segment(X, k_start, k_end, dt, save_every, pp, fd_amp, fd_omega, ctrl_ki
             elif math.sqrt(th2) > cp[CP_THETA_MAX]:
                 st = STATUS_THETA_OVERFLOW
         if st == STATUS_RUNNING:
-            u_new, st = closed_loop_rhs(t_new, tmp, k1, pp, fd_amp, fd_omega, ctrl_kind, cp,
+            u_new, sat_new, st = closed_loop_rhs(t_new, tmp, k1, pp, fd_amp, fd_omega, ctrl_kind, cp,
                                         scale, q, beta_pow, centers, levels, inv_scale,
                                         inv_sigma2, feat, gbuf)
             if st == STATUS_RUNNING and not math.isfinite(u_new):
@@ -253,6 +291,8 @@ def run_segment(X, k_start, k_end, dt, save_every, pp, fd_amp, fd_omega, ctrl_ki
             X[j] = tmp[j]
         u_prev = metrics[M_U_PREV]
         metrics[M_ENERGY] += half * (u_prev * u_prev + u_new * u_new)  # trapezoid, int u^2 dt
+        metrics[M_SAT_TIME] += dt * metrics[M_SAT_PREV]  # left Riemann: held over the step
+        metrics[M_SAT_PREV] = 1.0 if sat_new else 0.0
         au = abs(u_new)
         if au > metrics[M_PEAK_U]:
             metrics[M_PEAK_U] = au

@@ -33,6 +33,7 @@ class RunMetrics:
     dt: float
     t_final: float
     t_reached: float  # last simulated time (< t_final after divergence)
+    saturated_fraction: float = 0.0  # fraction of the run with u clipped at u_max
 
     def to_dict(self) -> dict:
         return asdict(self)

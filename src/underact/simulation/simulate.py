@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._version import __version__
-from ..controllers.finite_time import FiniteTimeController
 from ..errors import ConfigError, NormalFormError
 from ..plants.rotary_pendulum import RotaryPendulumParams
 from . import kernels as K
@@ -37,7 +36,7 @@ class Disturbance:
 
 def simulate(
     plant: RotaryPendulumParams,
-    controller: FiniteTimeController | None,
+    controller,
     x0,
     *,
     t_final: float = 10.0,
@@ -110,7 +109,7 @@ def simulate(
         "version": __version__,
         "plant": plant.to_dict(),
         "controller": None if controller is None else {
-            **controller.design.to_dict(), "nominal_plant": controller.nominal.to_dict()},
+            **controller.to_dict(), "nominal_plant": controller.nominal.to_dict()},
         "x0": x0.tolist(),
         "t_final": float(t_final),
         "dt": dt,

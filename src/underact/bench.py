@@ -1,0 +1,246 @@
+"""Benchmark of the compiled engine against what a user would use instead.
+
+The closed loop is fixed so that figures stay comparable: qube-servo-2, the ``paper-1``
+initial state, plant parameters random within +-20 % (seeded), the tuned design with the
+3^4 = 81-node RBF (86 states), no early exit on settling. Every method runs in the same
+process and the same call; the alternatives run on a wall-time cap and report the
+simulated time they reached. Rates are RK4-equivalent step·runs per second:
+``runs * simulated_time / dt / wall``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import resource
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .controllers.finite_time import FiniteTimeController
+from .controllers.presets import preset_design
+from .normal_forms.rotary_pendulum import _normal_coordinates
+from .plants.rotary_pendulum import _accelerations, plant_params
+from .scenarios import SCENARIOS
+from .simulation.engine import random_plants, simulate_batch
+
+__all__ = ["run_benchmark", "MethodResult", "numpy_batch_rk4", "format_report"]
+
+
+@dataclass
+class MethodResult:
+    name: str
+    wall_s: float
+    simulated_s: float
+    step_runs_per_s: float
+    ratio_to_engine: float | None = None
+    runs: int = 1
+    note: str = ""
+
+
+class _WallCap(Exception):
+    pass
+
+
+def _setup(runs: int, seed: int):
+    nominal = plant_params("qube-servo-2")
+    ctrl = FiniteTimeController(preset_design("tuned", "qube-servo-2"), nominal, warn=False)
+    plants = random_plants(nominal, runs, spread=0.2, seed=seed)
+    x0 = np.tile(np.asarray(SCENARIOS["paper-1"].x0, float), (runs, 1))
+    return nominal, ctrl, plants, x0
+
+
+def _batched_rhs(plants, ctrl):
+    """Vectorised numpy closed loop over a batch of plants: what a user writes by hand."""
+    P = np.stack([p.as_array() for p in plants])  # (B, 9)
+    cols = [P[:, i] for i in range(9)]
+
+    a = ctrl.nominal.a
+
+    def f(t, X, rows=slice(None)):
+        x, th = X[:, :4], X[:, 4:]
+        # unchecked eq. (7): rows that left |phi| < pi/2 are frozen by the caller
+        z = np.stack(_normal_coordinates(x[:, 0], x[:, 1], x[:, 2], x[:, 3], a), axis=1)
+        u = ctrl.law.control(z, th)
+        thdd, phdd = _accelerations(x[:, 1], x[:, 2], x[:, 3], u, 0.0, *(c[rows] for c in cols))
+        dx = np.stack([x[:, 1], thdd, x[:, 3], phdd], axis=1)
+        return np.concatenate([dx, ctrl.law.theta_hat_rate(z, th)], axis=1)
+
+    return f
+
+
+def numpy_batch_rk4(plants, ctrl, x0, *, t_final: float, dt: float, wall_cap: float):
+    """Plain numpy RK4 of the batch; stops at the wall cap. Returns (simulated_s, wall_s, X).
+
+    A run whose state leaves |phi| < pi/2 or stops being finite is frozen there (the
+    engine stops it the same way); the others go on.
+    """
+    f = _batched_rhs(plants, ctrl)
+    X = np.concatenate([x0, np.zeros((len(plants), ctrl.n_states))], axis=1)
+    alive = np.ones(len(plants), dtype=bool)
+    n = int(round(t_final / dt))
+    t0 = time.perf_counter()
+    k = 0
+    with np.errstate(all="ignore"):
+        while k < n and time.perf_counter() - t0 < wall_cap and alive.any():
+            t = k * dt
+            rows = alive if not alive.all() else slice(None)
+            Xa = X[rows]
+            k1 = f(t, Xa, rows)
+            k2 = f(t + dt / 2, Xa + dt / 2 * k1, rows)
+            k3 = f(t + dt / 2, Xa + dt / 2 * k2, rows)
+            k4 = f(t + dt, Xa + dt * k3, rows)
+            new = Xa + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            ok = np.all(np.isfinite(new), axis=1) & (np.abs(new[:, 2]) < np.pi / 2)
+            idx = np.flatnonzero(alive)
+            X[idx[ok]] = new[ok]
+            alive[idx[~ok]] = False
+            k += 1
+    return k * dt, time.perf_counter() - t0, X
+
+
+def _capped_single(plant, ctrl, x0, *, t_final: float, wall_cap: float, solver):
+    """Run ``solver(f, X0)`` on one closed loop until done or the wall cap; (simulated, wall)."""
+    f_batch = _batched_rhs([plant], ctrl)
+    reached = [0.0]
+    t0 = time.perf_counter()
+
+    def f(t, X):
+        if time.perf_counter() - t0 > wall_cap:
+            raise _WallCap
+        reached[0] = max(reached[0], float(t))
+        return f_batch(t, X[None, :])[0]
+
+    X0 = np.concatenate([x0, np.zeros(ctrl.n_states)])
+    try:
+        solver(f, X0)
+        reached[0] = t_final
+    except _WallCap:
+        pass
+    return reached[0], time.perf_counter() - t0
+
+
+def _solve_ivp(method: str, t_final: float):
+    from scipy.integrate import solve_ivp
+
+    def solver(f, X0):
+        sol = solve_ivp(f, (0.0, t_final), X0, method=method, rtol=1e-8, atol=1e-10)
+        if not sol.success:
+            raise RuntimeError(sol.message)
+
+    return solver
+
+
+def _python_control(t_final: float, dt: float):
+    import control as ct
+
+    def solver(f, X0):
+        sys_ = ct.nlsys(lambda t, x, u, params: f(t, x), None, inputs=0, states=len(X0),
+                        outputs=0, name="closed_loop")
+        T = np.linspace(0.0, t_final, int(round(t_final / (100 * dt))) + 1)
+        ct.input_output_response(sys_, T, 0, X0, solve_ivp_method="RK45",
+                                 solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
+
+    return solver
+
+
+def _memory_10k(steps: int = 10) -> float:
+    """Peak memory (MiB) that a 10 000-run batch without trajectories allocates.
+
+    Measured with tracemalloc, which sees every numpy array; the kernels' own work buffers
+    (a few kB per run, one run per thread at a time) are not included.
+    """
+    import tracemalloc
+
+    _, ctrl, plants, x0 = _setup(10_000, 0)
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    simulate_batch(plants, ctrl, x0, t_final=steps * 1e-4, dt=1e-4)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
+                  wall_cap: float = 20.0, seed: int = 0, memory: bool = True,
+                  log=print) -> dict:
+    """Run every method once, in this process; return the report dict (see ``format_report``)."""
+    nominal, ctrl, plants, x0 = _setup(runs, seed)
+    t0 = time.perf_counter()
+    simulate_batch(plants[:1], ctrl, x0[:1], t_final=dt, dt=dt)  # compile or load the cache
+    compile_s = time.perf_counter() - t0
+    results: list[MethodResult] = []
+
+    log(f"engine-batch: {runs} runs x {t_final:g} s ...")
+    t0 = time.perf_counter()
+    batch = simulate_batch(plants, ctrl, x0, t_final=t_final, dt=dt)
+    wall = time.perf_counter() - t0
+    steps = float(np.sum(np.round(batch.t_reached / dt)))
+    results.append(MethodResult("engine-batch", wall, t_final, steps / wall, runs=runs,
+                                note=f"{int(batch.diverged.sum())} of {runs} runs diverged"))
+    log(f"  {wall:.2f} s, {steps / wall:.3g} step·runs/s")
+    log("engine-single ...")
+    t0 = time.perf_counter()
+    single = simulate_batch(plants[:1], ctrl, x0[:1], t_final=t_final, dt=dt)
+    wall = time.perf_counter() - t0
+    results.append(MethodResult("engine-single", wall, t_final,
+                                float(round(single.t_reached[0] / dt)) / wall))
+    log("numpy-batch ...")
+    sim, wall, _ = numpy_batch_rk4(plants, ctrl, x0, t_final=t_final, dt=dt, wall_cap=wall_cap)
+    results.append(MethodResult("numpy-batch", wall, sim, runs * sim / dt / wall, runs=runs))
+    for name, solver in (("solve_ivp-RK45", _solve_ivp("RK45", t_final)),
+                         ("solve_ivp-LSODA", _solve_ivp("LSODA", t_final)),
+                         ("python-control", _python_control(t_final, dt))):
+        log(f"{name} ...")
+        sim, wall = _capped_single(plants[0], ctrl, x0[0], t_final=t_final, wall_cap=wall_cap,
+                                   solver=solver)
+        results.append(MethodResult(name, wall, sim, sim / dt / wall,
+                                    note="rtol 1e-8" + (", capped" if sim < t_final else "")))
+    engine_rate = results[0].step_runs_per_s
+    for r in results:
+        r.ratio_to_engine = r.step_runs_per_s / engine_rate
+    report = {
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip() + f", "
+                   f"{_cpu_count()} cores, {platform.python_implementation()} "
+                   f"{platform.python_version()}",
+        "runs": runs, "t_final": t_final, "dt": dt, "wall_cap_s": wall_cap, "seed": seed,
+        "compile_s": compile_s,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "methods": [asdict(r) for r in results],
+    }
+    if memory:
+        log("memory of a 10 000-run batch ...")
+        report["memory_10k_runs_mib"] = _memory_10k()
+    return report
+
+
+def _cpu_count() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def format_report(report: dict) -> str:
+    lines = [f"machine: {report['machine']}",
+             f"closed loop: qube-servo-2, paper-1 start, +-20% parameters, tuned design "
+             f"(86 states); {report['runs']} runs x {report['t_final']:g} s at dt = "
+             f"{report['dt']:g} s",
+             f"{'method':18s} {'wall (s)':>9s} {'simulated (s)':>14s} {'step·runs/s':>12s} "
+             f"{'vs engine':>10s}  note"]
+    for m in report["methods"]:
+        speed = 1.0 / m["ratio_to_engine"] if m["ratio_to_engine"] else float("inf")
+        lines.append(f"{m['name']:18s} {m['wall_s']:9.2f} {m['simulated_s']:14.4g} "
+                     f"{m['step_runs_per_s']:12.3g} {m['ratio_to_engine']:10.3g}  "
+                     f"{'' if m['name'] == 'engine-batch' else f'(engine {speed:.3g}x faster) '}"
+                     f"{m['note']}")
+    lines.append(f"compile/cache load: {report['compile_s']:.2f} s; peak RSS "
+                 f"{report['peak_rss_mib']:.0f} MiB")
+    if "memory_10k_runs_mib" in report:
+        lines.append(f"10 000 runs without trajectories: +{report['memory_10k_runs_mib']:.0f} MiB")
+    return "\n".join(lines)
+
+
+def main_json(report: dict, path) -> None:
+    with open(path, "w") as fh:
+        json.dump(report, fh, indent=2)
