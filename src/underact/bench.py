@@ -201,9 +201,9 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
     for r in results:
         r.ratio_to_engine = r.step_runs_per_s / engine_rate
     report = {
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip() + f", "
-                   f"{_cpu_count()} cores, {platform.python_implementation()} "
-                   f"{platform.python_version()}",
+        "machine": f"{platform.machine()} {_cpu_model()}, {_cpu_count()} cores, "
+                   f"{platform.python_implementation()} {platform.python_version()}, "
+                   f"numba {_numba_version()}",
         "runs": runs, "t_final": t_final, "dt": dt, "wall_cap_s": wall_cap, "seed": seed,
         "compile_s": compile_s,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -213,6 +213,23 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
         log("memory of a 10 000-run batch ...")
         report["memory_10k_runs_mib"] = _memory_10k()
     return report
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _numba_version() -> str:
+    import numba
+
+    return numba.__version__
 
 
 def _cpu_count() -> int:

@@ -227,7 +227,7 @@ def format_compare(records: list[dict]) -> str:
             ("settling_time_s", "t_s (s)", ".4g"), ("peak_abs_u", "peak |u|", ".3g"),
             ("control_energy", "∫u²", ".3g"), ("ise_theta", "ISE θ", ".3g"),
             ("ise_phi", "ISE φ", ".3g"), ("residual_theta", "res |θ|", ".2g"),
-            ("residual_phi", "res |φ|", ".2g"), ("saturated_fraction", "sat", ".2f"),
+            ("residual_phi", "res |φ|", ".2g"), ("saturated_fraction", "sat", ".2g"),
             ("lemma1_bound_s", "Lemma 1 T", ".3g")]
     rows = []
     for r in records:

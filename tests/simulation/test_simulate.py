@@ -103,8 +103,9 @@ def test_tuned_settles_near_upright(near_tuned):
 def test_paper_design_diverges_and_says_why(paper1_paper):
     m = paper1_paper.metrics
     assert m.diverged and not m.settled
-    assert m.divergence_reason in ("|phi| reached pi/2 (normal form undefined)",
-                                   "non-finite state", "Theta_hat overflow")
+    assert m.divergence_reason in (
+        "|phi| reached pi/2 (pendulum past horizontal; normal form undefined)",
+        "non-finite state", "Theta_hat overflow")
     assert m.divergence_time_s < 0.1
     r = paper1_paper
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))

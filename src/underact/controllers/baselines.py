@@ -80,8 +80,8 @@ class SlidingModeDesign:
 
     surface_poles: tuple = (-4.6, -11.4, -51.0)  # 1/s
     k: float = 125.0  # 1/s
-    eta: float = 5.0  # units of w4' (rad/s^3 scaled)
-    phi: float = 1.0  # boundary layer width in s
+    eta: float = 50.0  # units of w4' (rad/s^3 scaled)
+    phi: float = 0.1  # boundary layer width in s
     name: str = "sliding-mode"
 
     def __post_init__(self) -> None:

@@ -28,8 +28,9 @@ def sliding_mode_preset(plant: str) -> SlidingModeDesign:
     from .presets import TUNED_POLES
 
     poles = sorted(TUNED_POLES.get(plant, TUNED_POLES["qube-servo-2"]), key=lambda p: -p.real)
-    return SlidingModeDesign(surface_poles=tuple(poles[:3]), k=float(-poles[3].real), eta=5.0,
-                             phi=1.0)
+    # thin boundary layer: inside it the switching gain eta/Phi = 500 is 4x the reaching rate
+    return SlidingModeDesign(surface_poles=tuple(poles[:3]), k=float(-poles[3].real), eta=50.0,
+                             phi=0.1)
 
 
 def make_controller(name: str, plant: str, nominal: RotaryPendulumParams, *,

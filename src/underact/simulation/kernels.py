@@ -38,7 +38,7 @@ STATUS_THETA_OVERFLOW = 3
 STATUS_SETTLED_STOP = 4  # early exit on settling (not a divergence)
 
 STATUS_REASONS = {
-    STATUS_PHI_LIMIT: "|phi| reached pi/2 (normal form undefined)",
+    STATUS_PHI_LIMIT: "|phi| reached pi/2 (pendulum past horizontal; normal form undefined)",
     STATUS_NONFINITE: "non-finite state",
     STATUS_THETA_OVERFLOW: "Theta_hat overflow",
 }
