@@ -68,11 +68,15 @@ def format_table(rows: list[dict]) -> str:
         if r.get("diverged"):
             div = f"{r['divergence_reason']} at t = {r['divergence_time_s']:.4g} s"
         table.append([_fmt(r.get(k)) if k != "divergence" else div for k, _ in cols])
-    heads = [h for _, h in cols]
-    widths = [max(len(h), *(len(row[i]) for row in table)) for i, h in enumerate(heads)]
-    line = "  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True))
-    out = [line, "  ".join("-" * w for w in widths)]
-    out += ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in table]
+    return _align([h for _, h in cols], table)
+
+
+def _align(heads: list[str], rows: list[list[str]]) -> str:
+    """Left-aligned plain-text columns with a rule under the header."""
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(heads)]
+    out = ["  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)),
+           "  ".join("-" * w for w in widths)]
+    out += ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
     return "\n".join(out)
 
 
@@ -237,12 +241,7 @@ def format_compare(records: list[dict]) -> str:
         else:
             row.append("")
         rows.append(row)
-    heads = [h for _, h, _ in cols] + ["divergence"]
-    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(heads)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)),
-             "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
-    return "\n".join(lines)
+    return _align([h for _, h, _ in cols] + ["divergence"], rows)
 
 
 def cmd_tune(args) -> int:
