@@ -113,7 +113,7 @@ def _rbf_dot(X, n, s0, s1, s2, s3, centers, levels, inv_sigma2, feat, gbuf):
     return th
 
 
-@njit(cache=True, inline="always", fastmath=_FM)
+@njit(cache=True, fastmath=_FM)
 def closed_loop_rhs(t, X, dX, pp, fd_amp, fd_omega, ctrl_kind, cp, scale, q, beta_pow,
                     centers, levels, inv_scale, inv_sigma2, feat, gbuf):
     """Write X' into dX; return (u applied, saturated?, status).
