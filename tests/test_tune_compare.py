@@ -31,6 +31,15 @@ def test_tune_small_budget_no_worse_than_start(tmp_path):
     assert same.params == res.params  # seeded: reproducible
 
 
+def test_tune_with_saturation():
+    res = tune(["near-upright"], u_max=0.05, budget=3, seed=1, t_final=3.0, saturate=True)
+    best = min(res.history, key=lambda h: h["score"])
+    assert best["peak_abs_u"] <= 0.05 + 1e-12
+    assert best["saturated_fraction"][0] > 0
+    with pytest.raises(ValueError, match="saturate"):
+        tune(["near-upright"], budget=2, saturate=True)
+
+
 def test_cli_tune_writes_a_design_that_run_accepts(tmp_path, capsys):
     out = tmp_path / "mine.toml"
     assert main(["tune", "near-upright", "--u-max", "0.5", "--budget", "3", "--t-final", "3",

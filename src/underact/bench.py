@@ -173,9 +173,11 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
     results: list[MethodResult] = []
 
     log(f"engine-batch: {runs} runs x {t_final:g} s ...")
+    cpu0 = _cpu_times()
     t0 = time.perf_counter()
     batch = simulate_batch(plants, ctrl, x0, t_final=t_final, dt=dt)
     wall = time.perf_counter() - t0
+    steal = _steal_percent(cpu0, _cpu_times())
     steps = float(np.sum(np.round(batch.t_reached / dt)))
     results.append(MethodResult("engine-batch", wall, t_final, steps / wall, runs=runs,
                                 note=f"{int(batch.diverged.sum())} of {runs} runs diverged"))
@@ -206,6 +208,7 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
                    f"numba {_numba_version()}",
         "runs": runs, "t_final": t_final, "dt": dt, "wall_cap_s": wall_cap, "seed": seed,
         "compile_s": compile_s,
+        "steal_percent_engine_batch": steal,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "methods": [asdict(r) for r in results],
     }
@@ -213,6 +216,23 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
         log("memory of a 10 000-run batch ...")
         report["memory_10k_runs_mib"] = _memory_10k()
     return report
+
+
+def _cpu_times() -> list[int] | None:
+    """Aggregate CPU times from /proc/stat (user ... steal), or None off Linux."""
+    try:
+        with open("/proc/stat") as fh:
+            return [int(v) for v in fh.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def _steal_percent(before, after) -> float | None:
+    if before is None or after is None:
+        return None
+    d = [b - a for a, b in zip(before, after, strict=True)]
+    total = sum(d)
+    return 100.0 * d[7] / total if total > 0 else None
 
 
 def _cpu_model() -> str:
@@ -251,8 +271,11 @@ def format_report(report: dict) -> str:
                      f"{m['step_runs_per_s']:12.3g} {m['ratio_to_engine']:10.3g}  "
                      f"{'' if m['name'] == 'engine-batch' else f'(engine {speed:.3g}x faster) '}"
                      f"{m['note']}")
+    steal = report.get("steal_percent_engine_batch")
     lines.append(f"compile/cache load: {report['compile_s']:.2f} s; peak RSS "
-                 f"{report['peak_rss_mib']:.0f} MiB")
+                 f"{report['peak_rss_mib']:.0f} MiB"
+                 + (f"; CPU steal by the host during engine-batch: {steal:.0f} %"
+                    if steal is not None else ""))
     if "memory_10k_runs_mib" in report:
         lines.append(f"10 000 runs without trajectories: +{report['memory_10k_runs_mib']:.0f} MiB")
     return "\n".join(lines)

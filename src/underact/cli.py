@@ -249,7 +249,7 @@ def cmd_tune(args) -> int:
     from .controllers.registry import save_design
 
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
-               seed=args.seed, dt=args.dt, t_final=args.t_final,
+               seed=args.seed, dt=args.dt, t_final=args.t_final, saturate=args.saturate,
                log=lambda msg: print(msg, file=sys.stderr))
     p = res.params
     print(f"best design after {res.evaluations} evaluations: lambda = {p['lambda']:.4g} 1/s, "
@@ -258,11 +258,13 @@ def cmd_tune(args) -> int:
     print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
           f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
     best = min(res.history, key=lambda h: h["score"])
-    print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} N·m")
+    print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} N·m, "
+          f"saturated fraction {[round(v, 4) for v in best['saturated_fraction']]}")
     out = Path(args.out)
     save_design(out, res.design.with_(name=out.stem), meta={
         "version": __version__, "plant": args.plant, "scenarios": list(args.scenarios),
-        "u_max": args.u_max if args.u_max is not None else "none", "budget": args.budget,
+        "u_max": args.u_max if args.u_max is not None else "none", "saturate": args.saturate,
+        "budget": args.budget,
         "seed": args.seed, "score": res.score, "start_score": res.start_score,
         "feasible": res.feasible, **{k: v for k, v in p.items()}})
     print(f"wrote {out} (use: underact run SCENARIO --controller {out})")
@@ -339,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"one or more of {', '.join(SCENARIOS)}")
     t.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
                    help="limit on peak |u| (N·m)")
+    t.add_argument("--saturate", action="store_true",
+                   help="simulate with the actuator clipped at --u-max (instead of penalising "
+                        "peak |u| above it)")
     t.add_argument("--plant", default="qube-servo-2", choices=sorted(PLANT_PRESETS))
     t.add_argument("--budget", type=_positive_int("--budget"), default=40,
                    help="number of designs evaluated (default: %(default)s)")

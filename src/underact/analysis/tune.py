@@ -7,7 +7,8 @@ settled). The score is the mean settling time, with a run that does not settle c
 as ``t_final + 5`` s, plus penalties for peak |u| above ``u_max`` (10 s per unit of
 relative excess) and for divergence (20 s a run). Nelder-Mead in (log lambda, log r,
 log10 Gamma) from a seeded initial simplex; the best design seen is returned, so the
-result is never worse than the start, which is evaluated first.
+result is never worse than the start, which is evaluated first. With ``saturate`` the runs
+use the actuator-saturation wrapper at u_max instead of the peak-torque penalty.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
+from ..controllers.baselines import Saturated
 from ..controllers.design import gains_from_poles
 from ..controllers.finite_time import FiniteTimeController, FiniteTimeDesign
 from ..controllers.presets import preset_design
@@ -57,9 +59,16 @@ class TuneResult:
 
 
 def score_design(design: FiniteTimeDesign, plant: str, scenarios, *, u_max: float | None,
-                 dt: float, t_final: float | None) -> tuple[float, dict]:
+                 dt: float, t_final: float | None, saturate: bool = False) -> tuple[float, dict]:
+    """Score of one design (see the module docstring). ``saturate`` simulates with the
+    actuator clipped at u_max (the constraint then holds by construction and only settling
+    and divergence count); otherwise peak |u| above u_max is penalised."""
     nominal = plant_params(plant)
     ctrl = FiniteTimeController(design, nominal, warn=False)
+    if saturate:
+        if u_max is None:
+            raise ConfigError("saturate: needs u_max")
+        ctrl = Saturated(ctrl, u_max)
     scs = [get_scenario(s) for s in scenarios]
     tf = t_final if t_final is not None else max(s.t_final for s in scs)
     batch = simulate_batch([s.true_plant(nominal) for s in scs], ctrl,
@@ -76,13 +85,15 @@ def score_design(design: FiniteTimeDesign, plant: str, scenarios, *, u_max: floa
     score += 20.0 * float(np.sum(batch.diverged))
     info = {"settling_times": [None if np.isnan(v) else float(v) for v in batch.settling_time_s],
             "peak_abs_u": peak, "diverged": int(np.sum(batch.diverged)),
+            "saturated_fraction": [float(v) for v in batch.saturated_fraction],
             "feasible": bool(np.all(batch.settled) and (u_max is None or peak <= u_max))}
     return score, info
 
 
 def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
          budget: int = 40, seed: int = 0, dt: float = 1e-4, t_final: float | None = None,
-         start: tuple[float, float, float] = (4.6, 3.0, 1e-4), log=None) -> TuneResult:
+         start: tuple[float, float, float] = (4.6, 3.0, 1e-4), saturate: bool = False,
+         log=None) -> TuneResult:
     """Search (lambda, spread, Gamma); see the module docstring."""
     if not scenarios:
         raise ConfigError("scenarios: give at least one scenario")
@@ -90,6 +101,8 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
         raise ConfigError(f"budget: must be an integer >= 1, got {budget!r}")
     if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
         raise ConfigError(f"u_max: must be finite and > 0, got {u_max!r}")
+    if saturate and u_max is None:
+        raise ConfigError("saturate: needs u_max")
     base = preset_design("tuned", plant if plant in ("qube-servo-2", "rotpen") else
                          "qube-servo-2")
     history = []
@@ -103,7 +116,8 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
             return best["score"] + 1.0  # budget spent: stop improving
         lam, spread, gamma = unpack(v)
         d = design_from_params(lam, spread, gamma, base)
-        score, info = score_design(d, plant, scenarios, u_max=u_max, dt=dt, t_final=t_final)
+        score, info = score_design(d, plant, scenarios, u_max=u_max, dt=dt, t_final=t_final,
+                                   saturate=saturate)
         history.append({"lambda": lam, "spread": spread, "gamma": gamma, "score": score, **info})
         if log:
             log(f"[{len(history):3d}/{budget}] lambda = {lam:.4g}, spread = {spread:.4g}, "
