@@ -33,17 +33,28 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive_float(name: str):
-    def parse(text: str) -> float:
+def _number_arg(name: str, cast, ok, rule: str):
+    """argparse type: ``cast(text)`` that satisfies ``ok``, else a one-line error naming the rule."""
+    kind = "an integer" if cast is int else "a number"
+
+    def parse(text: str):
         try:
-            v = float(text)
+            v = cast(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be finite and > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{name} must be {kind}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{name} must be {rule}, got {text!r}")
         return v
 
     return parse
+
+
+def _positive_float(name: str):
+    return _number_arg(name, float, lambda v: math.isfinite(v) and v > 0, "finite and > 0")
+
+
+def _positive_int(name: str):
+    return _number_arg(name, int, lambda v: v >= 1, ">= 1")
 
 
 def _fmt(v, spec: str = ".4g") -> str:
@@ -182,19 +193,6 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _positive_int(name: str):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
-        return v
-
-    return parse
-
-
 def cmd_bench(args) -> int:
     from .bench import format_report, main_json, run_benchmark
 
@@ -215,6 +213,7 @@ def cmd_compare(args) -> int:
     scenarios = args.scenarios or list(DEFAULT_SCENARIOS)
     plants = [args.plant] if args.plant else list(DEFAULT_PLANTS)
     controllers = list(CONTROLLER_NAMES) + list(args.controller or [])
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
     runs = run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
                        t_final=args.t_final, progress=_progress(args))
@@ -379,6 +378,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (UnderactError, ValueError) as exc:
         print(f"underact: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output directory that cannot be written, a missing file
+        print(f"underact: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
+              file=sys.stderr)
         return 2
 
 

@@ -7,8 +7,6 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .._version import __version__
 from ..controllers.registry import CONTROLLER_NAMES, make_controller
 from ..plants.rotary_pendulum import plant_params
@@ -100,7 +98,3 @@ def write_compare(out: Path, runs: list[CompareRun]) -> list[Path]:
     plt.close(fig)
     paths.append(p)
     return paths
-
-
-def norm_theta_phi(res: SimulationResult) -> np.ndarray:
-    return np.linalg.norm(res.x[:, [0, 2]], axis=1)
