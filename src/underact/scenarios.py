@@ -101,13 +101,13 @@ def run_scenario(
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     nominal = plant_params(plant, damping=damping, model=model)
     if isinstance(controller, str):
-        ctrl = make_controller(controller, plant, nominal, u_max=u_max)
+        ctrl = make_controller(controller, plant, nominal)
     elif isinstance(controller, FiniteTimeDesign):
         ctrl = FiniteTimeController(controller, nominal, warn=False)
-        if u_max is not None:
-            ctrl = Saturated(ctrl, u_max)
     else:  # a controller object, built on this plant's nominal parameters
-        ctrl = controller if u_max is None else Saturated(controller, u_max)
+        ctrl = controller
+    if u_max is not None:
+        ctrl = Saturated(ctrl, u_max)
     dist = sc.disturbance(nominal)
     if literal_disturbance and (sc.disturbance_mgl or sc.disturbance_abs):
         dist = Disturbance(amplitude=1.0, omega=sc.omega)

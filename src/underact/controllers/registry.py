@@ -15,7 +15,7 @@ from ..errors import ConfigError
 from ..plants.rotary_pendulum import RotaryPendulumParams
 from .baselines import LQRController, Saturated, SlidingModeController, SlidingModeDesign
 from .finite_time import FiniteTimeController, FiniteTimeDesign
-from .presets import preset_design
+from .presets import TUNED_POLES, preset_design
 
 __all__ = ["CONTROLLER_NAMES", "make_controller", "controller_from_dict", "save_design",
            "load_design", "sliding_mode_preset"]
@@ -25,8 +25,6 @@ CONTROLLER_NAMES = ("tuned", "paper", "lqr", "backstepping", "sliding-mode")
 
 def sliding_mode_preset(plant: str) -> SlidingModeDesign:
     """Sliding surface on the tuned design's three slowest poles, its fastest as reaching rate."""
-    from .presets import TUNED_POLES
-
     poles = sorted(TUNED_POLES.get(plant, TUNED_POLES["qube-servo-2"]), key=lambda p: -p.real)
     # thin boundary layer: inside it the switching gain eta/Phi = 500 is 4x the reaching rate
     return SlidingModeDesign(surface_poles=tuple(poles[:3]), k=float(-poles[3].real), eta=50.0,
