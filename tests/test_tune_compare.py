@@ -62,14 +62,14 @@ def test_cli_compare(tmp_path, capsys):
         assert name in text
     data = json.loads((out / "compare.json").read_text())
     runs = data["runs"]
-    assert len(runs) == 5
+    assert len(runs) == 6
     keys = {"plant", "ise_theta", "ise_phi", "residual_theta", "residual_phi", "settled",
             "settling_time_s", "peak_abs_u", "control_energy", "final_theta_hat_norm",
             "diverged", "divergence_time_s", "divergence_reason", "dt", "t_final"}
     for r in runs:
         assert keys <= set(r)
-    assert {r["controller"] for r in runs} == {"tuned", "paper", "lqr", "backstepping",
-                                               "sliding-mode"}
+    assert {r["controller"] for r in runs} == {"tuned", "tuned-nominal", "paper", "lqr",
+                                               "backstepping", "sliding-mode"}
     assert (out / "compare.csv").read_text().startswith("plant,scenario,controller")
     assert (out / "decay.png").stat().st_size > 10_000
     assert (out / "overlay_qube-servo-2_near-upright.png").exists()

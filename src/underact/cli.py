@@ -276,6 +276,55 @@ def _pair(r: dict, key: str, positions: list, spec: str) -> str:
     return ", ".join(_fmt(v, spec) for v in vals)
 
 
+def cmd_analyze(args) -> int:
+    import csv
+
+    from .analysis.robust_study import plot_study, robust_study
+
+    entry = plant_entry(args.plant)
+    scenarios = args.scenarios or ["near-upright"]
+    for sc in scenarios:
+        entry.scenario(sc)  # fail before creating anything
+    controllers = args.controller or ["tuned", "backstepping", "sliding-mode", "lqr"]
+    from .controllers.files import make_controller
+
+    for c in controllers:
+        make_controller(c, args.plant)  # an unknown name fails here, before any run
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = (lambda m: print(m, file=sys.stderr)) if _progress(args) else None
+    t0 = time.perf_counter()
+    study = robust_study(args.plant, controllers, scenarios, spread=args.uncertainty,
+                         n_plants=args.plants, seed=args.seed, t_final=args.t_final,
+                         dt=args.dt, progress=log)
+    doc = {"version": __version__, "command": "analyze", **study.to_dict()}
+    from .jsonsafe import dumps
+
+    (out / "analysis.json").write_text(dumps(doc, indent=2))
+    rows = study.rows()
+    with open(out / "draws.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plot_study(study, out / "abscissa_vs_a.png")
+    print(study.describe())
+    print(f"\nwrote {out}/analysis.json, draws.csv, abscissa_vs_a.png "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _a_factor_arg(text: str):
+    if text == "search":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"--a-factor: a number > 0 or 'search', got {text!r}")
+    return v
+
+
 def cmd_tune(args) -> int:
     from .analysis.tune import RobustSet, tune
     from .controllers.files import save_design
@@ -290,13 +339,18 @@ def cmd_tune(args) -> int:
         raise UnderactError(f"--out: directory {str(out.parent)!r} does not exist")
     robust = (RobustSet(spread=args.uncertainty, n_plants=args.plants, seed=args.seed)
               if args.robust else None)
+    a_factor = args.a_factor
+    if a_factor is None and robust is not None:
+        a_factor = "search"
+    if a_factor == "search" and robust is None:
+        raise UnderactError("--a-factor: 'search' needs --robust (the set it is searched over)")
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
                seed=args.seed, dt=args.dt, t_final=args.t_final, saturate=args.saturate,
-               robust=robust, log=lambda msg: print(msg, file=sys.stderr))
+               robust=robust, a_factor=a_factor, log=lambda msg: print(msg, file=sys.stderr))
     p = res.params
     print(f"best design after {res.evaluations} evaluations: lambda = {p['lambda']:.4g} 1/s, "
-          f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}; beta = "
-          f"{[round(b, 4) for b in res.design.beta]}")
+          f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}, a_factor = "
+          f"{p['a_factor']:.4g}; beta = {[round(b, 4) for b in res.design.beta]}")
     print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
           f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
     best = min(res.history, key=lambda h: h["score"])
@@ -411,7 +465,37 @@ def build_parser() -> argparse.ArgumentParser:
                                      "--robust (default: %(default)g)")
     t.add_argument("--plants", type=_positive_int("--plants"), default=100,
                    help="number of sampled plants with --robust (default: %(default)s)")
+    t.add_argument("--a-factor", type=_a_factor_arg, default=None,
+                   help="the normal form's a as a multiple of the nominal one: a number, or "
+                        "'search' (searched from the worst case over the set; the default "
+                        "with --robust); without --robust the preset's value by default")
     t.set_defaults(func=cmd_tune)
+
+    an = sub.add_parser("analyze", help="a design's robustness explained: the linearised true "
+                        "closed loop (input leak included) over sampled plants and the box's "
+                        "vertices, beside the measured Monte Carlo outcome on the same draws")
+    an.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                    help="scenarios to start from (default: near-upright); the first is the "
+                         "one the divergence prediction is checked on")
+    an.add_argument("--plant", default="qube-servo-2", choices=plant_names())
+    an.add_argument("--controller", action="append", metavar="NAME",
+                    help="controller name or .toml design, repeatable (default: tuned, "
+                         "backstepping, sliding-mode, lqr)")
+    an.add_argument("--uncertainty", type=_number_arg("--uncertainty", float,
+                                                       lambda v: 0 < v < 1, "in (0, 1)"),
+                    default=0.2, help="relative spread of every uncertain parameter "
+                                      "(default: %(default)g)")
+    an.add_argument("--plants", type=_positive_int("--plants"), default=300,
+                    help="number of sampled plants (default: %(default)s)")
+    an.add_argument("--seed", type=int, default=1, help="seed of the draws (default: "
+                    "%(default)s)")
+    an.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
+    an.add_argument("--t-final", type=_positive_float("--t-final"), default=None,
+                    help="horizon in s (default: the longest scenario's)")
+    an.add_argument("--out", default="results/analyze", help="output folder "
+                    "(default: %(default)s)")
+    an.add_argument("--no-progress", action="store_true")
+    an.set_defaults(func=cmd_analyze)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "
                         "each")

@@ -66,8 +66,10 @@ class Scenario:
 class PlantEntry:
     """A named parameter set of a plant type, with its scenarios and design data.
 
-    ``make(damping, **options)`` returns the nominal parameters. ``tuned_poles`` and
-    ``tuned_gamma`` define the repaired finite-time design for this plant.
+    ``make(damping, **options)`` returns the nominal parameters. ``tuned_poles``,
+    ``tuned_gamma`` and ``tuned_a_factor`` define the repaired finite-time design for this
+    plant; ``designed_for`` says for which uncertainty set it was made and what it measured
+    there (shown by ``underact list`` and the README).
     """
 
     name: str
@@ -80,6 +82,12 @@ class PlantEntry:
     tuned_gamma: float
     options: tuple = ()  # names of extra keyword options of make (e.g. "model")
     rbf_input_scale: tuple = (1.0, 10.0, 1.0, 10.0)
+    tuned_a_factor: float = 1.0
+    designed_for: dict = field(default_factory=dict)
+    # the earlier default, tuned on the nominal plant alone (preset "tuned-nominal"); None
+    # where the plant never had one
+    nominal_tuned_poles: tuple | None = None
+    nominal_tuned_gamma: float | None = None
     source: str = ""
     extra: dict = field(default_factory=dict)
 

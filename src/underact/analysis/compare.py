@@ -24,7 +24,7 @@ BASE_KEYS = ("plant", "scenario", "controller", "settled", "settling_time_s", "p
 
 
 def default_controllers() -> list[str]:
-    """The five of the comparison, then any other registered controller."""
+    """The six of the comparison, then any other registered controller."""
     names = controller_names()
     return [n for n in COMPARE_ORDER if n in names] + [n for n in names if n not in COMPARE_ORDER]
 

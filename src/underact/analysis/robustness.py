@@ -59,7 +59,7 @@ from ..registry import plant_for
 
 __all__ = ["closed_loop_jacobian", "linear_analog_controller", "spectral_abscissa",
            "LinearAnalogReport", "linear_analog_report", "DivergencePrediction",
-           "predicts_divergence", "box_vertices"]
+           "predicts_divergence", "box_vertices", "a_ratio_range"]
 
 DEFAULT_EPS = 1e-6  # central-difference step on the plant state (rad, rad/s)
 DEFAULT_LOG_STEP = 1e-4  # central-difference step on log(parameter) for the gradient
@@ -182,6 +182,44 @@ def box_vertices(fields: tuple[str, ...], spread: float) -> list[dict]:
     """All 2^k factor dicts with each field at 1 - spread or 1 + spread."""
     return [dict(zip(fields, combo, strict=True))
             for combo in itertools.product((1.0 - spread, 1.0 + spread), repeat=len(fields))]
+
+
+def a_ratio_range(nominal_params, spread: float, fields: tuple[str, ...] | None = None
+                  ) -> tuple[float, float]:
+    """(min, max) of ``a_true / a_nom`` over the box ``field in [1 - spread, 1 + spread] x nominal``.
+
+    ``a`` is the normal form's constant (eq. 7; ``(J + m l^2)/(m l L)`` for the rotary pendulum).
+    The extremes are searched from every vertex of the box by bounded L-BFGS-B in the log of
+    the factors, because ``a`` need not be monotone in a field (in ``l`` it is not). A design
+    with ``a_factor`` at or above the maximum gives the input leak into ``z_2'`` (module
+    docstring) one sign, ``a_true - a_design <= 0``, on the whole box.
+    """
+    from scipy.optimize import minimize
+
+    if not (math.isfinite(spread) and 0 <= spread < 1):
+        raise ConfigError(f"spread: must lie in [0, 1), got {spread!r}")
+    plant = plant_for(nominal_params)
+    nominal = plant.params
+    fields = tuple(plant.uncertain_fields if fields is None else fields)
+    a_nom = _a_of(plant)
+    if spread == 0:
+        return 1.0, 1.0
+    lo, hi = math.log(1 - spread), math.log(1 + spread)
+
+    def ratio(v) -> float:
+        f = dict(zip(fields, np.exp(v), strict=True))
+        return _a_of(plant_for(nominal.perturbed(**f))) / a_nom
+
+    out = []
+    for sign in (1.0, -1.0):  # +1: minimise the ratio, -1: maximise it
+        best = math.inf
+        for v in box_vertices(fields, spread):
+            x0 = np.log([v[f] for f in fields])
+            r = minimize(lambda x, sg=sign: sg * ratio(x), x0, method="L-BFGS-B",
+                         bounds=[(lo, hi)] * len(fields))
+            best = min(best, float(r.fun))
+        out.append(sign * best)
+    return out[0], out[1]
 
 
 # --- the report ---------------------------------------------------------------------------------

@@ -76,9 +76,21 @@ def poles_from_bandwidth(lam: float, spread: float, n: int) -> np.ndarray:
 
 
 def design_from_params(lam: float, spread: float, gamma: float, base: FiniteTimeDesign,
-                       name: str = "tuned-search") -> FiniteTimeDesign:
+                       name: str = "tuned-search", a_factor: float | None = None
+                       ) -> FiniteTimeDesign:
     beta = tuple(gains_from_poles(poles_from_bandwidth(lam, spread, base.n)))
-    return base.with_(beta=beta, gamma=float(gamma), name=name)
+    d = base.with_(beta=beta, gamma=float(gamma), name=name)
+    return d if a_factor is None else d.with_(a_factor=float(a_factor))
+
+
+def preset_start(plant: str) -> tuple[float, float, float]:
+    """(lambda, spread, Gamma) closest to the plant's preset: the slowest pole magnitude, the
+    geometric mean ratio of the pole magnitudes, the preset's Gamma."""
+    entry = plant_entry(plant)
+    mags = np.sort(np.abs(np.asarray(entry.tuned_poles, dtype=np.complex128)))
+    n = mags.size
+    spread = float((mags[-1] / mags[0]) ** (1.0 / (n - 1))) if n > 1 else 2.0
+    return float(mags[0]), max(spread, 1.05), float(entry.tuned_gamma)
 
 
 @dataclass
@@ -165,9 +177,16 @@ def score_robust(design: FiniteTimeDesign, plant: str, scenarios, robust: Robust
 
 def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
          budget: int = 40, seed: int = 0, dt: float = 1e-4, t_final: float | None = None,
-         start: tuple[float, float, float] = (4.6, 3.0, 1e-4), saturate: bool = False,
-         robust: RobustSet | None = None, log=None) -> TuneResult:
-    """Search (lambda, spread, Gamma); see the module docstring."""
+         start: tuple[float, float, float] | None = None, saturate: bool = False,
+         robust: RobustSet | None = None, a_factor: float | str | None = None,
+         log=None) -> TuneResult:
+    """Search (lambda, spread, Gamma), and with ``a_factor="search"`` also a_factor.
+
+    ``a_factor``: None keeps the preset's value; a number fixes it; ``"search"`` (needs
+    ``robust``) adds log(a_factor) to the search, started at the largest ``a_true/a_nom``
+    over the robust set's box (:func:`underact.analysis.robustness.a_ratio_range`), the value
+    that gives the input leak one sign on the whole set.
+    """
     if not scenarios:
         raise ConfigError("scenarios: give at least one scenario")
     if not isinstance(budget, int) or budget < 1:
@@ -177,48 +196,77 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
     if saturate and u_max is None:
         raise ConfigError("saturate: needs u_max")
     base = preset_design("tuned", plant_entry(plant))
+    search_a = isinstance(a_factor, str)
+    if search_a:
+        if a_factor != "search":
+            raise ConfigError(f"a_factor: a number > 0 or 'search', got {a_factor!r}")
+        if robust is None:
+            raise ConfigError("a_factor: 'search' needs a robust set (--robust)")
+        from .robustness import a_ratio_range
+
+        a0 = a_ratio_range(plant_entry(plant).params(), robust.spread)[1]
+    else:
+        if a_factor is not None:
+            if not (isinstance(a_factor, (int, float)) and math.isfinite(a_factor)
+                    and a_factor > 0):
+                raise ConfigError(f"a_factor: must be finite and > 0, got {a_factor!r}")
+            base = base.with_(a_factor=float(a_factor))
+        a0 = base.a_factor
     history = []
     best = {"score": math.inf}
 
     def unpack(v):
-        return float(np.exp(v[0])), float(1.0 + np.exp(v[1])), float(10.0 ** v[2])
+        a = float(np.exp(v[3])) if search_a else a0
+        return float(np.exp(v[0])), float(1.0 + np.exp(v[1])), float(10.0 ** v[2]), a
+
+    seen: dict = {}
 
     def objective(v):
+        key = tuple(np.round(np.asarray(v, float), 12))
+        if key in seen:  # Nelder-Mead re-evaluates its start: the runs are deterministic
+            return seen[key]
         if len(history) >= budget:
             return best["score"] + 1.0  # budget spent: stop improving
-        lam, spread, gamma = unpack(v)
-        d = design_from_params(lam, spread, gamma, base)
+        lam, spread, gamma, af = unpack(v)
+        d = design_from_params(lam, spread, gamma, base, a_factor=af)
         if robust is None:
             score, info = score_design(d, plant, scenarios, u_max=u_max, dt=dt,
                                        t_final=t_final, saturate=saturate)
         else:
             score, info = score_robust(d, plant, scenarios, robust, u_max=u_max, dt=dt,
                                        t_final=t_final, saturate=saturate)
-        history.append({"lambda": lam, "spread": spread, "gamma": gamma, "score": score, **info})
+        history.append({"lambda": lam, "spread": spread, "gamma": gamma, "a_factor": af,
+                        "score": score, **info})
         if log:
             log(f"[{len(history):3d}/{budget}] lambda = {lam:.4g}, spread = {spread:.4g}, "
-                f"Gamma = {gamma:.3g}: score {score:.4g}")
+                f"Gamma = {gamma:.3g}, a_factor = {af:.4g}: score {score:.4g}")
         if score < best["score"]:
             best.update(score=score, design=d, params={"lambda": lam, "spread": spread,
-                                                       "gamma": gamma}, info=info)
+                                                       "gamma": gamma, "a_factor": af},
+                        info=info)
+        seen[key] = score
         return score
 
-    lam0, spread0, gamma0 = start
+    lam0, spread0, gamma0 = preset_start(plant) if start is None else start
     if spread0 <= 1:
         raise ConfigError(f"start spread: must be > 1 for the search, got {spread0!r}")
-    v0 = np.array([math.log(lam0), math.log(spread0 - 1.0), math.log10(gamma0)])
+    v0 = np.array([math.log(lam0), math.log(spread0 - 1.0), math.log10(gamma0)]
+                  + ([math.log(a0)] if search_a else []))
     objective(v0)
     start_score = history[0]["score"]
     rng = np.random.default_rng(seed)
-    simplex = [v0] + [v0 + np.diag(rng.uniform(0.2, 0.5, 3) * rng.choice([-1, 1], 3))[i]
-                      for i in range(3)]
+    k = v0.size
+    steps = rng.uniform(0.2, 0.5, k) * rng.choice([-1, 1], k)
+    if search_a:
+        steps[3] = -abs(steps[3]) * 0.4  # a_factor: start at the worst case, step below it
+    simplex = [v0] + [v0 + np.diag(steps)[i] for i in range(k)]
     if budget > 1:
         minimize(objective, v0, method="Nelder-Mead",
-                 options={"initial_simplex": np.array(simplex), "maxfev": budget - 1,
+                 options={"initial_simplex": np.array(simplex), "maxfev": 4 * budget,
                           "xatol": 1e-3, "fatol": 1e-4})
     d = best["design"].with_(name="tuned-search")
     return TuneResult(design=d, score=best["score"], start_score=start_score,
                       params=best["params"], start_params={"lambda": lam0, "spread": spread0,
-                                                           "gamma": gamma0},
+                                                           "gamma": gamma0, "a_factor": a0},
                       evaluations=len(history), history=history,
                       feasible=bool(best["info"]["feasible"]))

@@ -20,7 +20,7 @@ __all__ = ["make_controller", "controller_from_dict", "save_design", "load_desig
            "COMPARE_ORDER"]
 
 # the order of the comparison tables; any other registered controller follows
-COMPARE_ORDER = ("tuned", "paper", "lqr", "backstepping", "sliding-mode")
+COMPARE_ORDER = ("tuned", "tuned-nominal", "paper", "lqr", "backstepping", "sliding-mode")
 
 
 def make_controller(name: str, plant: str, nominal=None, *, u_max: float | None = None):

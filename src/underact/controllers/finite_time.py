@@ -53,6 +53,11 @@ class FiniteTimeDesign:
     leak: float = 0.0  # sigma-modification rate (1/s); 0 = the paper's law
     phi_min: float | None = None  # lower bound on |phi_n|; None = nominal |phi_n(0)|
     theta_hat_max: float = 1e12  # |Theta_hat| beyond this counts as overflow (divergence)
+    # the normal form's constant a of eq. (7) is taken as a_factor times the nominal plant's
+    # (1 = the paper's). A deviation for robustness: a_factor above the largest a_true/a_nom of
+    # an uncertainty set gives the input leak into z_2' one sign on the whole set
+    # (docs/robustness.md)
+    a_factor: float = 1.0
 
     def __post_init__(self) -> None:
         b = np.asarray(self.beta, dtype=np.float64)
@@ -75,6 +80,8 @@ class FiniteTimeDesign:
         if self.rbf.n_inputs != n:
             raise ConfigError(f"rbf: network has {self.rbf.n_inputs} inputs, the design's chain "
                               f"has n = {n} (len(beta))")
+        if not (math.isfinite(self.a_factor) and self.a_factor > 0):
+            raise ConfigError(f"a_factor: must be finite and > 0, got {self.a_factor!r}")
         if not (self.theta_hat_max > 0):
             raise ConfigError(f"theta_hat_max: must be > 0, got {self.theta_hat_max!r}")
 
@@ -100,7 +107,8 @@ class FiniteTimeDesign:
             "name": self.name, "beta": list(self.beta), "gamma": self.gamma,
             "tau": self.tau, "chain_scaling": self.chain_scaling,
             "adaptive_law": self.adaptive_law, "leak": self.leak, "phi_min": self.phi_min,
-            "theta_hat_max": self.theta_hat_max, "rbf": self.rbf.to_dict(),
+            "theta_hat_max": self.theta_hat_max, "a_factor": self.a_factor,
+            "rbf": self.rbf.to_dict(),
         }
 
     @classmethod
@@ -254,6 +262,12 @@ class FiniteTimeController(ControllerBase):
 
     def __init__(self, design: FiniteTimeDesign, nominal, *, warn: bool = True):
         super().__init__(nominal, design.name)
+        if design.a_factor != 1.0:
+            scaled = getattr(self.normal_form, "with_a_factor", None)
+            if scaled is None:
+                raise ConfigError(f"a_factor: the normal form {type(self.normal_form).__name__} "
+                                  f"has no constant a to scale; use a_factor = 1")
+            self.normal_form = scaled(design.a_factor)
         nf = self.normal_form
         if design.n != nf.n:
             raise ConfigError(f"beta: the plant's chain has n = {nf.n}, the design has "

@@ -1,9 +1,11 @@
 """Named finite-time designs: ``paper`` (as printed), ``tuned`` (the repair, the default) and
-``backstepping`` (the tuned gains with tau = 0, asymptotic).
+``backstepping`` (the tuned gains with tau = 0, asymptotic), and ``tuned-nominal`` (the
+earlier default, tuned on the nominal plant alone, kept for comparison).
 
 The repair (docs/controller.md): the chain is scaled to unit gain, the gains come from pole
 placement of the linear analog, and Gamma is of order 1e-4. Each plant's registry entry
-gives its poles and Gamma.
+gives its poles, Gamma and the normal form's a_factor, found by ``underact tune --robust``
+over the uncertainty set the entry's ``designed_for`` names (docs/robustness.md).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ __all__ = ["PAPER_BETA", "PAPER_GAMMA", "preset_design", "CONTROLLER_PRESETS"]
 PAPER_BETA = (13.0, 12.0, 11.0, 20.0)
 PAPER_GAMMA = 500.0
 
-CONTROLLER_PRESETS = ("tuned", "paper", "backstepping")
+CONTROLLER_PRESETS = ("tuned", "paper", "backstepping", "tuned-nominal")
 
 
 def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
@@ -33,8 +35,16 @@ def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
     if name in ("tuned", "backstepping"):
         beta = tuple(gains_from_poles(entry.tuned_poles))
         d = FiniteTimeDesign(name="tuned", beta=beta, gamma=entry.tuned_gamma, rbf=rbf,
-                             chain_scaling=True)
+                             chain_scaling=True, a_factor=entry.tuned_a_factor)
         return d if name == "tuned" else d.with_(tau=0.0, name="backstepping")
+    if name == "tuned-nominal":
+        if entry.nominal_tuned_poles is None:
+            raise ConfigError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "
+                              f"(its default was tuned for uncertainty from the start)")
+        beta = tuple(gains_from_poles(entry.nominal_tuned_poles))
+        return FiniteTimeDesign(name="tuned-nominal", beta=beta,
+                                gamma=float(entry.nominal_tuned_gamma), rbf=rbf,
+                                chain_scaling=True, a_factor=1.0)
     raise ConfigError(f"controller: unknown preset {name!r}; choose one of "
                       f"{', '.join(CONTROLLER_PRESETS)}")
 
@@ -48,5 +58,7 @@ register_controller(ControllerEntry("tuned", "the repaired finite-time design (d
                                     _builder("tuned")))
 register_controller(ControllerEntry("paper", "the finite-time design exactly as printed",
                                     _builder("paper")))
+register_controller(ControllerEntry("tuned-nominal", "the earlier default, tuned on the "
+                                    "nominal plant (a_factor 1)", _builder("tuned-nominal")))
 register_controller(ControllerEntry("backstepping", "the tuned gains with tau = 0 (asymptotic)",
                                     _builder("backstepping")))

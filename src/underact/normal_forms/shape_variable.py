@@ -20,7 +20,7 @@ The controller computes z with its **nominal** parameters, never the plant's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -89,6 +89,10 @@ class ShapeVariableNormalForm:
         if {self.actuated, self.unactuated} != {0, 2}:
             raise ConfigError("normal form: the state must be [q_a, q_a', q_u, q_u'] or "
                               "[q_u, q_u', q_a, q_a']")
+
+    def with_a_factor(self, factor: float) -> ShapeVariableNormalForm:
+        """The same map with ``a`` times ``factor`` (a robust design's choice of a)."""
+        return replace(self, a=self.a * float(factor))
 
     def packed(self) -> np.ndarray:
         return np.array([self.a, self.actuated, self.unactuated], dtype=np.float64)

@@ -307,6 +307,12 @@ SCENARIOS = {
 }
 
 register_params_type(RotaryPendulumParams, RotaryPendulum)
+
+# the uncertainty set the default design of the QUBE was tuned for (docs/robustness.md)
+ROBUST_SET_QUBE = {"spread": 0.2, "n_plants": 100, "seed": 0,
+                   "distribution": "each of m, l, J, L, I times an independent factor uniform "
+                                   "in [0.8, 1.2]",
+                   "scenarios": ("near-upright", "paper-1")}
 register_plant(PlantEntry(
     name="qube-servo-2", description="Quanser QUBE-Servo 2 rotary pendulum (default)",
     plant_class=RotaryPendulum, make=_qube_servo_2, scenarios=SCENARIOS,
@@ -314,7 +320,11 @@ register_plant(PlantEntry(
     # linear-analog poles (1/s) of the repaired design: beta = (3, 12, 48, 192)
     tuned_poles=(-125.34583934290603, -50.69732926226456, -11.361545240781233,
                  -4.595286154048145),
-    tuned_gamma=1e-4, options=("model",),
+    tuned_gamma=1e-4,
+    # the earlier default, tuned on the nominal plant: beta = (3, 12, 48, 192)
+    nominal_tuned_poles=(-125.34583934290603, -50.69732926226456, -11.361545240781233,
+                         -4.595286154048145),
+    nominal_tuned_gamma=1e-4, options=("model",),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
@@ -323,5 +333,7 @@ register_plant(PlantEntry(
     # beta = (1.5, 6, 18, 48)
     tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j, -7.190312475864592,
                  -2.232346938055109),
-    tuned_gamma=1e-4, options=("model",),
+    tuned_gamma=1e-4, nominal_tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j,
+                         -7.190312475864592, -2.232346938055109),
+    nominal_tuned_gamma=1e-4, options=("model",),
     source="Quanser SRV02 / ROTPEN user manual"))
