@@ -346,11 +346,13 @@ def cmd_tune(args) -> int:
         raise UnderactError("--a-factor: 'search' needs --robust (the set it is searched over)")
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
                seed=args.seed, dt=args.dt, t_final=args.t_final, saturate=args.saturate,
-               robust=robust, a_factor=a_factor, log=lambda msg: print(msg, file=sys.stderr))
+               robust=robust, a_factor=a_factor, a_estimator=args.a_estimator,
+               log=lambda msg: print(msg, file=sys.stderr))
     p = res.params
     print(f"best design after {res.evaluations} evaluations: lambda = {p['lambda']:.4g} 1/s, "
           f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}, a_factor = "
-          f"{p['a_factor']:.4g}; beta = {[round(b, 4) for b in res.design.beta]}")
+          f"{p['a_factor']:.4g}, a_estimator = {res.design.a_estimator:g} 1/s; beta = "
+          f"{[round(b, 4) for b in res.design.beta]}")
     print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
           f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
     best = min(res.history, key=lambda h: h["score"])
@@ -469,6 +471,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the normal form's a as a multiple of the nominal one: a number, or "
                         "'search' (searched from the worst case over the set; the default "
                         "with --robust); without --robust the preset's value by default")
+    t.add_argument("--a-estimator", type=_number_arg("--a-estimator", float,
+                                                      lambda v: v >= 0, ">= 0"),
+                   default=None, metavar="BANDWIDTH",
+                   help="bandwidth (1/s) of the design's estimator of a, 0 = off (default: "
+                        "the preset's)")
     t.set_defaults(func=cmd_tune)
 
     an = sub.add_parser("analyze", help="a design's robustness explained: the linearised true "

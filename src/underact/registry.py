@@ -83,6 +83,7 @@ class PlantEntry:
     options: tuple = ()  # names of extra keyword options of make (e.g. "model")
     rbf_input_scale: tuple = (1.0, 10.0, 1.0, 10.0)
     tuned_a_factor: float = 1.0
+    tuned_a_estimator: float = 0.0
     designed_for: dict = field(default_factory=dict)
     # the earlier default, tuned on the nominal plant alone (preset "tuned-nominal"); None
     # where the plant never had one

@@ -61,8 +61,10 @@ def test_tau_zero_is_linear_backstepping():
                                rtol=1e-12)
 
 
-def test_errors_recursion_matches_spec(qube, tuned):
-    law = ReferenceFiniteTime.of(tuned)
+def test_errors_recursion_matches_spec(qube, qube_entry):
+    # the design on the nominal normal form (a_factor 1), whose chain scaling is g/L
+    law = ReferenceFiniteTime.of(ua.FiniteTimeController(
+        ua.preset_design("tuned-nominal", qube_entry), qube))
     rng = np.random.default_rng(3)
     z = rng.normal(size=(20, 4))
     w = z * law.scale
@@ -77,14 +79,14 @@ def test_errors_recursion_matches_spec(qube, tuned):
     np.testing.assert_allclose(law.scale, [1, 1, qube.g / qube.L, qube.g / qube.L], rtol=1e-7)
 
 
-def test_adaptive_law_nonnegative_and_literal(qube, qube_entry, tuned):
+def test_adaptive_law_nonnegative_and_literal(qube, qube_entry):
     rng = np.random.default_rng(4)
     x = rng.uniform(-1, 1, size=(100, 4)) * [1, 5, 1, 5]
-    c = tuned
+    d = ua.preset_design("tuned-nominal", qube_entry)  # eq. (55) alone, a not adapted
+    c = ua.FiniteTimeController(d, qube)
     th = c.initial_state()
     assert th.shape == (82,) and np.all(th == 0)
     assert np.all(c.state_derivative(0, x, th) >= 0)
-    d = ua.preset_design("tuned", qube_entry)
     lit = ua.FiniteTimeController(d.with_(adaptive_law="literal"), qube)
     rates = lit.state_derivative(0, x, th)
     assert np.any(rates < 0) and np.any(rates > 0)
@@ -95,7 +97,9 @@ def test_adaptive_law_nonnegative_and_literal(qube, qube_entry, tuned):
 
 
 def test_control_at_origin_is_zero(tuned):
-    assert tuned.control(0, np.zeros(4), np.ones(82)) == 0.0
+    w = tuned.initial_state()
+    w[:82] = 1.0
+    assert tuned.control(0, np.zeros(4), w) == 0.0
 
 
 def test_design_validation():

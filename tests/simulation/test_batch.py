@@ -44,7 +44,7 @@ def test_one_x0_serves_300_plants(qube, tuned):
     table = ua.simulate(plants, tuned, [0.0, 0.0, 0.05, 0.0], t_final=0.01)
     assert len(table) == 300
     assert table["run_id"].tolist() == list(range(300))
-    assert len(set(table["peak_abs_u"].tolist())) > 250  # the plants differ
+    assert len(set(table["control_energy"].tolist())) > 250  # the plants differ
     assert table.configs[7]["plant"]["m"] == plants[7].m
     with pytest.raises(ua.ConfigError, match="x0: expected one or 300 values, got 2"):
         ua.simulate(plants, tuned, np.zeros((2, 4)), t_final=0.01)
@@ -77,9 +77,11 @@ def test_mixing_controller_types_is_refused(setup):
 
 
 def test_table_columns_and_pandas(setup):
-    nom, ctrl, plants, x0, _ = setup
-    paper = FiniteTimeController(ua.preset_design("paper", ua.plant_entry("qube-servo-2")), nom,
-                                 warn=False)
+    nom, _, plants, x0, _ = setup
+    entry = ua.plant_entry("qube-servo-2")
+    paper = FiniteTimeController(ua.preset_design("paper", entry), nom, warn=False)
+    # a batch's controllers share one state size: the paper's and the earlier default's
+    ctrl = FiniteTimeController(ua.preset_design("tuned-nominal", entry), nom, warn=False)
     table = ua.simulate(plants[:2], [paper, ctrl], x0[:2], t_final=1.0, seeds=[11, 12],
                         labels={"study": "demo"})
     df = table.to_pandas()
@@ -115,12 +117,14 @@ def test_initial_state_is_respected(qube, qube_true, tuned):
         hooks = FiniteTimeController.hooks
 
         def initial_state(self):
-            return np.full(self.n_states, 0.5)
+            w = super().initial_state()
+            w[:self.design.rbf.n_weights] = 0.5  # Theta_hat; the estimator's prior as it is
+            return w
 
     warm = Warm(tuned.design, qube)
     single = run1(qube_true, warm, [0, 0, 0.1, 0], t_final=0.2, save_every=1)
     batch = ua.simulate([qube_true] * 2, warm, [0, 0, 0.1, 0], t_final=0.2, save_every=1)
-    np.testing.assert_array_equal(single.theta_hat[0], np.full(82, 0.5))
+    np.testing.assert_array_equal(single.theta_hat[0], warm.initial_state())
     np.testing.assert_array_equal(batch.run(1).x, single.x)
     cold = run1(qube_true, tuned, [0, 0, 0.1, 0], t_final=0.2, save_every=1)
     assert np.max(np.abs(cold.u - single.u)) > 1e-6

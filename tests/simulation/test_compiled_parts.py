@@ -43,12 +43,19 @@ def test_finite_time_law_matches_oracle(qube, qube_entry, law, leak, scaling, ce
     base = ua.preset_design("tuned", qube_entry)
     rbf = base.rbf if centres == "grid" else RBFNetwork(
         centers=base.rbf.centers, sigma=0.8, input_scale=(1.0, 5.0, 0.5, 10.0))
+    # half the cases adapt a (the default's estimator), half do not
     d = base.with_(adaptive_law=law, leak=leak, chain_scaling=scaling, rbf=rbf, tau=tau,
-                   gamma=3e-3)
+                   gamma=3e-3, a_estimator=50.0 if (leak == 0.0) == scaling else 0.0)
     ctrl = FiniteTimeController(d, qube, warn=False)
     rng = np.random.default_rng(hash((law, leak, scaling, centres, tau)) % 2**32)
     x = states(rng)
     w = rng.normal(size=(len(x), ctrl.n_states)) * 5.0
+    if ctrl.adapts_a:  # an estimator state that integration can reach: R = prior I + Gram
+        m = d.rbf.n_weights
+        for i in range(len(x)):
+            g = rng.normal(size=(3, 3))
+            w[i, m + 5:m + 14] = (np.eye(3) + g @ g.T).ravel()
+            w[i, m + 14:] = rng.normal(size=3) * 0.3
     u, dw = ctrl.evaluate(0.0, x, w)
     u_ref, dw_ref = ReferenceFiniteTime.of(ctrl).law(ctrl.normal_form.to_normal(x), w)
     np.testing.assert_allclose(u, u_ref, rtol=1e-11, atol=1e-300)

@@ -146,8 +146,10 @@ def test_paper2_bounded(paper2_tuned):
 
 def test_theta_hat_nondecreasing(paper1_tuned, paper2_tuned):
     for r in (paper1_tuned, paper2_tuned):
-        d = np.diff(r.theta_hat, axis=0)
-        assert np.all(d >= -1e-12 * np.max(np.abs(r.theta_hat)))
+        m = ua.preset_design("tuned", ua.plant_entry("qube-servo-2")).rbf.n_weights
+        th = r.theta_hat[:, :m]  # Theta_hat; the estimator of a follows
+        d = np.diff(th, axis=0)
+        assert np.all(d >= -1e-12 * np.max(np.abs(th)))
         assert r.metrics.final_theta_hat_norm > 0
 
 
@@ -157,7 +159,8 @@ def test_metrics_consistent_with_trajectory(paper1_tuned):
     assert m.peak_abs_u >= np.max(np.abs(r.u))
     energy = np.trapezoid(r.u**2, r.t)
     assert m.control_energy == pytest.approx(energy, rel=0.05)
-    assert m.final_theta_hat_norm == pytest.approx(np.linalg.norm(r.theta_hat[-1]))
+    n_w = ua.preset_design("tuned", ua.plant_entry("qube-servo-2")).rbf.n_weights
+    assert m.final_theta_hat_norm == pytest.approx(np.linalg.norm(r.theta_hat[-1, :n_w]))
     assert r.t[-1] == pytest.approx(10.0)
     assert r.z.shape == r.x.shape
 

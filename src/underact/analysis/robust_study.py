@@ -83,6 +83,11 @@ class ScenarioOutcome:
         v = self.peak_abs_u[~self.diverged]
         return float(np.nanmax(v)) if v.size else math.nan
 
+    def peak_abs_u_quantile(self, q: float) -> float:
+        """The q-quantile of peak |u| over the runs that did not diverge."""
+        v = self.peak_abs_u[~self.diverged]
+        return float(np.quantile(v, q)) if v.size else math.nan
+
     def to_dict(self) -> dict:
         lo, hi = self.wilson
         med = self.median_settling_time_s
@@ -91,7 +96,9 @@ class ScenarioOutcome:
                 "diverged": self.n_diverged, "neither": self.n_neither,
                 "success_rate": self.success_rate, "wilson_low": lo, "wilson_high": hi,
                 "median_settling_time_s": None if math.isnan(med) else med,
-                "peak_abs_u_not_diverged": None if math.isnan(peak) else peak}
+                "peak_abs_u_not_diverged": None if math.isnan(peak) else peak,
+                "peak_abs_u_median": self.peak_abs_u_quantile(0.5),
+                "peak_abs_u_p95": self.peak_abs_u_quantile(0.95)}
 
 
 @dataclass(frozen=True)
@@ -156,7 +163,8 @@ class RobustStudy:
         head = ["controller", "a_factor", "analog unstable", "worst vertex (1/s)",
                 "breaking direction"]
         for sc in self.scenarios:
-            head += [f"{sc}: settled (95 % CI)", "div", "neither", "median t_s (s)"]
+            head += [f"{sc}: settled (95 % CI)", "div", "neither", "median t_s (s)",
+                     "peak |u| median / p95"]
         rows = []
         for s in self.studies:
             r = s.report
@@ -172,7 +180,8 @@ class RobustStudy:
                 med = o.median_settling_time_s
                 row += [f"{o.n_settled}/{o.n} ({100 * lo:.1f}-{100 * hi:.1f} %)",
                         str(o.n_diverged), str(o.n_neither),
-                        "-" if math.isnan(med) else f"{med:.3f}"]
+                        "-" if math.isnan(med) else f"{med:.3f}",
+                        f"{o.peak_abs_u_quantile(0.5):.3g} / {o.peak_abs_u_quantile(0.95):.3g}"]
             rows.append(row)
         widths = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
         fmt = "  ".join(f"{{:<{w}}}" for w in widths)

@@ -179,13 +179,14 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
          budget: int = 40, seed: int = 0, dt: float = 1e-4, t_final: float | None = None,
          start: tuple[float, float, float] | None = None, saturate: bool = False,
          robust: RobustSet | None = None, a_factor: float | str | None = None,
-         log=None) -> TuneResult:
+         a_estimator: float | None = None, log=None) -> TuneResult:
     """Search (lambda, spread, Gamma), and with ``a_factor="search"`` also a_factor.
 
     ``a_factor``: None keeps the preset's value; a number fixes it; ``"search"`` (needs
     ``robust``) adds log(a_factor) to the search, started at the largest ``a_true/a_nom``
     over the robust set's box (:func:`underact.analysis.robustness.a_ratio_range`), the value
-    that gives the input leak one sign on the whole set.
+    that gives the input leak one sign on the whole set. ``a_estimator`` (1/s) sets the
+    design's estimator of a (None: the preset's; 0: off); with it, a_factor is a_hat's start.
     """
     if not scenarios:
         raise ConfigError("scenarios: give at least one scenario")
@@ -196,6 +197,8 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
     if saturate and u_max is None:
         raise ConfigError("saturate: needs u_max")
     base = preset_design("tuned", plant_entry(plant))
+    if a_estimator is not None:
+        base = base.with_(a_estimator=float(a_estimator))  # validated by the design
     search_a = isinstance(a_factor, str)
     if search_a:
         if a_factor != "search":

@@ -34,7 +34,7 @@ from .base import ControllerBase
 from .design import check_hurwitz
 
 __all__ = ["FiniteTimeDesign", "FiniteTimeGains", "FiniteTimeController", "ADAPTIVE_LAWS",
-           "STATUS_THETA_OVERFLOW"]
+           "STATUS_THETA_OVERFLOW", "unactuated_row"]
 
 ADAPTIVE_LAWS = ("abs-2s", "literal")
 
@@ -58,6 +58,12 @@ class FiniteTimeDesign:
     # an uncertainty set gives the input leak into z_2' one sign on the whole set
     # (docs/robustness.md)
     a_factor: float = 1.0
+    # adapting a (a deviation from the paper, off by default; docs/robustness.md): the
+    # bandwidth (1/s) of the filters of a least-squares estimator of a from the unactuated
+    # row, 0 = off; the prior's weight; the projection interval of a_hat as factors of a_nom
+    a_estimator: float = 0.0
+    a_estimator_prior: float = 1.0
+    a_bounds: tuple = (0.5, 2.0)
 
     def __post_init__(self) -> None:
         b = np.asarray(self.beta, dtype=np.float64)
@@ -82,6 +88,17 @@ class FiniteTimeDesign:
                               f"has n = {n} (len(beta))")
         if not (math.isfinite(self.a_factor) and self.a_factor > 0):
             raise ConfigError(f"a_factor: must be finite and > 0, got {self.a_factor!r}")
+        if not (math.isfinite(self.a_estimator) and self.a_estimator >= 0):
+            raise ConfigError(f"a_estimator: must be finite and >= 0 (1/s), got "
+                              f"{self.a_estimator!r}")
+        if not (math.isfinite(self.a_estimator_prior) and self.a_estimator_prior > 0):
+            raise ConfigError(f"a_estimator_prior: must be finite and > 0, got "
+                              f"{self.a_estimator_prior!r}")
+        ab = tuple(float(v) for v in self.a_bounds)
+        if not (len(ab) == 2 and all(math.isfinite(v) for v in ab) and 0 < ab[0] < ab[1]):
+            raise ConfigError(f"a_bounds: must be two finite factors 0 < low < high, got "
+                              f"{self.a_bounds!r}")
+        object.__setattr__(self, "a_bounds", ab)
         if not (self.theta_hat_max > 0):
             raise ConfigError(f"theta_hat_max: must be > 0, got {self.theta_hat_max!r}")
 
@@ -108,6 +125,8 @@ class FiniteTimeDesign:
             "tau": self.tau, "chain_scaling": self.chain_scaling,
             "adaptive_law": self.adaptive_law, "leak": self.leak, "phi_min": self.phi_min,
             "theta_hat_max": self.theta_hat_max, "a_factor": self.a_factor,
+            "a_estimator": self.a_estimator, "a_estimator_prior": self.a_estimator_prior,
+            "a_bounds": list(self.a_bounds),
             "rbf": self.rbf.to_dict(),
         }
 
@@ -130,6 +149,8 @@ class FiniteTimeDesign:
                                  levels=None if levels is None else tuple(levels))
             d["rbf"] = rbf
         d["beta"] = tuple(d["beta"])
+        if "a_bounds" in d:
+            d["a_bounds"] = tuple(d["a_bounds"])
         return cls(**d)
 
 
@@ -184,9 +205,88 @@ class FiniteTimeGains:
 # --- the law, written once (compiled) -----------------------------------------------------------
 # Packed layout: a header of scalars, then the arrays in this order.
 _H = layout("FiniteTime", ("sign", "beta_n_gain", "g_theta", "two_s", "literal", "leak",
-                           "gamma", "theta_max", "n", "n_nodes", "n_levels", "inv_sigma2"))
+                           "gamma", "theta_max", "n", "n_nodes", "n_levels", "inv_sigma2",
+                           # the estimator of a (a_estimator > 0): bandwidth, the normal
+                           # form's a, the nominal row (a, gravity, centrifugal, damping),
+                           # the scale of the gravity and centrifugal unknowns, a_hat's
+                           # interval, the scratch offset of the corrected z
+                           "lam_f", "a_nf", "a0", "g0", "k0", "d0", "s_g", "s_k", "a_lo",
+                           "a_hi", "o_zc"))
+N_ESTIMATOR = 17  # filters (5), R (3 x 3), b (3)
 _HS = len(_H)
 STATUS_THETA_OVERFLOW = STATUS_CONTROLLER  # |Theta_hat| beyond theta_hat_max
+
+
+@hook
+def _estimate_a(z, w, p, dw, o):
+    """a_hat from the unactuated row, least squares over all data so far; writes w' at o.
+
+    For the shape-variable class the unactuated row divided by m_au/cos(q_u) reads
+    ``c q_a'' + a q_u'' - g0 s - k0 s c q_a'^2 + d0 q_u' = 0`` (s, c of q_u; rotary pendulum:
+    g0 = g/L, k0 = K/(m l L); cart-pole: g0 = g, k0 = 0). Filtered by H = lam/(s + lam)
+    (no accelerations needed: H[x'] = lam (x - H[x]) for x(0) = 0, so the velocities'
+    start enters as a transient ~ exp(-lam t)), it is linear in (a, g, k):
+    ``Y = -a H[q_u''] + g H[s] + k H[s c q_a'^2] - d0 H[q_u']``. Unknowns relative to the
+    nominal row, theta = theta0 + S delta; R' = phi phi^T, b' = phi r, delta = R^-1 b with
+    R(0) = prior I and b(0) = prior delta_prior (the controller's initial state).
+    """
+    lam = p[_H.lam_f]
+    a_nf = p[_H.a_nf]
+    qu = z[2]
+    qud = z[3]
+    sn = math.sin(qu)
+    cs = math.cos(qu)
+    qad = z[1] - a_nf * qud / cs
+    fu = w[o]
+    fc = w[o + 1]
+    fx = w[o + 2]
+    fs = w[o + 3]
+    fk = w[o + 4]
+    cq = cs * qad
+    dw[o] = lam * (qud - fu)
+    dw[o + 1] = lam * (cq - fc)
+    dw[o + 2] = lam * (sn * qud * qad - fx)
+    dw[o + 3] = lam * (sn - fs)
+    dw[o + 4] = lam * (sn * cs * qad * qad - fk)
+    y = lam * (cq - fc) + fx
+    psi_a = -lam * (qud - fu)
+    r = y - (psi_a * p[_H.a0] + fs * p[_H.g0] + fk * p[_H.k0] - fu * p[_H.d0])
+    f0 = psi_a * p[_H.a0]
+    f1 = fs * p[_H.s_g]
+    f2 = fk * p[_H.s_k]
+    oR = o + 5
+    ob = o + 14
+    dw[oR] = f0 * f0
+    dw[oR + 1] = f0 * f1
+    dw[oR + 2] = f0 * f2
+    dw[oR + 3] = f1 * f0
+    dw[oR + 4] = f1 * f1
+    dw[oR + 5] = f1 * f2
+    dw[oR + 6] = f2 * f0
+    dw[oR + 7] = f2 * f1
+    dw[oR + 8] = f2 * f2
+    dw[ob] = f0 * r
+    dw[ob + 1] = f1 * r
+    dw[ob + 2] = f2 * r
+    # delta_a = (R^-1 b)_0 by Cramer's rule (R is symmetric positive definite)
+    r00 = w[oR]
+    r01 = w[oR + 1]
+    r02 = w[oR + 2]
+    r11 = w[oR + 4]
+    r12 = w[oR + 5]
+    r22 = w[oR + 8]
+    b0 = w[ob]
+    b1 = w[ob + 1]
+    b2 = w[ob + 2]
+    c00 = r11 * r22 - r12 * r12
+    c01 = r02 * r12 - r01 * r22
+    c02 = r01 * r12 - r02 * r11
+    det = r00 * c00 + r01 * c01 + r02 * c02
+    if not det > 0.0:  # R is prior I + a Gram matrix: only a hand-made state gets here
+        return p[_H.a_nf]
+    delta_a = (c00 * b0 + c01 * b1 + c02 * b2) / det
+    a_hat = p[_H.a0] * (1.0 + delta_a)
+    return min(max(a_hat, p[_H.a_lo]), p[_H.a_hi])
 
 
 @hook
@@ -195,19 +295,28 @@ def _law(t, x, z, w, p, dw, scratch):
     n = int(p[_H.n])
     m1 = int(p[_H.n_nodes]) + 1
     nlev = int(p[_H.n_levels])
+    ozc = int(p[_H.o_zc])
+    for i in range(n):
+        scratch[ozc + i] = z[i]
+    if p[_H.lam_f] > 0.0:  # adapting a: z_1, z_2 of eq. (7) with a_hat instead of a_nf
+        a_hat = _estimate_a(z, w, p, dw, m1)
+        da = a_hat - p[_H.a_nf]
+        scratch[ozc] = z[0] + da * math.atanh(math.sin(z[2]))
+        scratch[ozc + 1] = z[1] + da * z[3] / math.cos(z[2])
+    zc = scratch[ozc:ozc + n]
     # p[o:] = scale (n), 1/q_1..1/q_n and q_{n+1} (n + 1), beta_pow (n), inv_scale (n),
     # levels, centres
     o = _HS
     oq = o + n
     ob = oq + n + 1
     # errors of eq. (14): e_1 = w_1, e_k = spow(w_k, 1/q_k) + beta_{k-1}^{1/q_k} e_{k-1}
-    e = z[0] * p[o]
+    e = zc[0] * p[o]
     for k in range(1, n):
-        e = spow_nb(z[k] * p[o + k], p[oq + k]) + p[ob + k] * e
+        e = spow_nb(zc[k] * p[o + k], p[oq + k]) + p[ob + k] * e
     q_n1 = p[oq + n]
     # the features varpi_bar (eq. 13) land in scratch[0:m1]
     feat = scratch
-    rbf_features_nb(z, p, ob + n, ob + 2 * n, nlev, ob + 2 * n + nlev, m1 - 1,
+    rbf_features_nb(zc, p, ob + n, ob + 2 * n, nlev, ob + 2 * n + nlev, m1 - 1,
                     p[_H.inv_sigma2], scratch, m1)
     th = 0.0
     for i in range(m1):
@@ -241,11 +350,46 @@ def _law(t, x, z, w, p, dw, scratch):
 @hook
 def _check(w, p):
     th2 = 0.0
-    for i in range(w.shape[0]):
+    for i in range(int(p[_H.n_nodes]) + 1):
         th2 += w[i] * w[i]
     if math.sqrt(th2) > p[_H.theta_max]:
         return STATUS_THETA_OVERFLOW
     return 0
+
+
+def unactuated_row(plant, nf, n_samples: int = 64, seed: int = 0) -> tuple:
+    """(a, g, k, d) of the unactuated row ``c q_a'' + a q_u'' - g s - k s c q_a'^2 + d q_u'
+    = 0`` of ``plant`` (divided by m_au/cos q_u), fitted by least squares on sampled states.
+
+    The row must have this form (the shape-variable class of docs/normal_form.md with gravity
+    ~ sin q_u, a centrifugal term ~ s c q_a'^2 and viscous damping); otherwise a ConfigError
+    names the residual. ``a`` must agree with the normal form's own constant.
+    """
+    if not hasattr(nf, "unactuated") or not hasattr(nf, "a"):
+        raise ConfigError(f"a_estimator: needs a shape-variable normal form with a constant a, "
+                          f"got {type(nf).__name__}")
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n_samples, plant.n_states))
+    ia, iu = nf.actuated, nf.unactuated
+    x[:, iu] = rng.uniform(-1.2, 1.2, n_samples)
+    x[:, iu + 1] = rng.uniform(-3.0, 3.0, n_samples)
+    x[:, ia] = rng.uniform(-1.0, 1.0, n_samples)
+    x[:, ia + 1] = rng.uniform(-3.0, 3.0, n_samples)
+    xd = plant.dynamics(0.0, x, np.zeros(n_samples))
+    sn, cs = np.sin(x[:, iu]), np.cos(x[:, iu])
+    y = cs * xd[:, ia + 1]
+    A = np.column_stack([-xd[:, iu + 1], sn, sn * cs * x[:, ia + 1] ** 2, -x[:, iu + 1]])
+    theta, *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = float(np.max(np.abs(A @ theta - y)) / max(np.max(np.abs(y)), 1e-300))
+    if res > 1e-8:
+        raise ConfigError(f"a_estimator: the plant's unactuated row is not of the form "
+                          f"c q_a'' + a q_u'' - g sin q_u - k s c q_a'^2 + d q_u' = 0 "
+                          f"(relative residual {res:.2g}); a cannot be adapted for it")
+    a = float(theta[0])
+    if abs(a - nf.a / 1.0) > 1e-6 * a and abs(a - plant.normal_form().a) > 1e-6 * a:
+        raise ConfigError(f"a_estimator: the fitted row gives a = {a:.6g}, the plant's normal "
+                          f"form a = {plant.normal_form().a:.6g}")
+    return a, float(theta[1]), float(theta[2]), float(theta[3])
 
 
 @register_kind
@@ -278,21 +422,65 @@ class FiniteTimeController(ControllerBase):
         phi_min = design.phi_min if design.phi_min is not None else abs(phi_n)
         self.gains = FiniteTimeGains(design, chain_coefficients(self.nominal_plant, nf),
                                      float(np.sign(phi_n)), phi_min, warn=warn)
+        self.row = unactuated_row(self.nominal_plant, nf) if design.a_estimator > 0 else None
+        self.a_nominal = self.row[0] if self.row is not None else math.nan
+
+    @property
+    def adapts_a(self) -> bool:
+        return self.design.a_estimator > 0
 
     @property
     def n_states(self) -> int:
-        return self.design.rbf.n_weights
+        return self.design.rbf.n_weights + (N_ESTIMATOR if self.adapts_a else 0)
 
-    def scratch_size(self) -> int:
+    def _scratch_base(self) -> int:
         rbf = self.design.rbf
         return rbf.n_weights + grid_scratch_size(rbf.n_inputs,
                                                  len(rbf.levels) if rbf.is_grid else 0)
+
+    def scratch_size(self) -> int:
+        return self._scratch_base() + self.design.n  # + the (corrected) z
+
+    def initial_state(self) -> np.ndarray:
+        w = np.zeros(self.n_states)
+        if self.adapts_a:
+            o = self.design.rbf.n_weights
+            r0 = self.design.a_estimator_prior
+            w[o + 5:o + 14] = (r0 * np.eye(3)).ravel()  # R(0) = prior I
+            # b(0) = prior delta_prior: a starts at a_factor a_nom, the others at nominal
+            w[o + 14] = r0 * (self.design.a_factor - 1.0)
+        return w
+
+    def a_hat(self, w) -> float:
+        """The estimate of a held in controller state w (a_estimator > 0), projected."""
+        if not self.adapts_a:
+            raise ConfigError("a_hat: this design does not adapt a (a_estimator = 0)")
+        o = self.design.rbf.n_weights
+        w = np.asarray(w, float)
+        R = w[o + 5:o + 14].reshape(3, 3)
+        delta = np.linalg.solve(R, w[o + 14:o + 17])
+        lo, hi = self.design.a_bounds
+        return float(np.clip(self.a_nominal * (1.0 + delta[0]), lo * self.a_nominal,
+                             hi * self.a_nominal))
+
+    def estimator_constants(self) -> dict:
+        """The estimator's constants: the nominal row (a0, g0, k0, d0), the scales of the
+        gravity and centrifugal unknowns (s_g, s_k; a's is a0) and a_hat's interval."""
+        a0, g0, k0, d0 = self.row
+        lo, hi = self.design.a_bounds
+        return {"a0": a0, "g0": g0, "k0": k0, "d0": d0, "s_g": abs(g0),
+                "s_k": abs(k0) if abs(k0) > 1e-9 * abs(a0) else abs(a0),
+                "a_lo": lo * a0, "a_hi": hi * a0}
 
     def check_reasons(self) -> dict:
         return {STATUS_THETA_OVERFLOW: "Theta_hat overflow"}
 
     def final_metrics(self, w) -> dict:
-        return {"final_theta_hat_norm": float(np.linalg.norm(w))}
+        m = self.design.rbf.n_weights
+        out = {"final_theta_hat_norm": float(np.linalg.norm(np.asarray(w)[:m]))}
+        if self.adapts_a:
+            out["final_a_hat_ratio"] = self.a_hat(w) / self.a_nominal
+        return out
 
     def packed(self) -> np.ndarray:
         d, g, rbf = self.design, self.gains, self.design.rbf
@@ -301,7 +489,13 @@ class FiniteTimeController(ControllerBase):
                 "literal": 0.0 if d.adaptive_law == "abs-2s" else 1.0, "leak": d.leak,
                 "gamma": d.gamma, "theta_max": d.theta_hat_max, "n": d.n,
                 "n_nodes": rbf.n_nodes, "n_levels": len(rbf.levels) if rbf.is_grid else 0,
-                "inv_sigma2": 1.0 / rbf.sigma**2}
+                "inv_sigma2": 1.0 / rbf.sigma**2, "o_zc": self._scratch_base(),
+                "lam_f": d.a_estimator, "a_nf": float(self.normal_form.a)
+                if hasattr(self.normal_form, "a") else 0.0}
+        if self.adapts_a:
+            head |= self.estimator_constants()
+        else:
+            head |= dict.fromkeys(("a0", "g0", "k0", "d0", "s_g", "s_k", "a_lo", "a_hi"), 0.0)
         centers = () if rbf.is_grid else rbf.centers_array().ravel()
         inv_q = np.concatenate([1.0 / g.q[:d.n], g.q[d.n:]])  # the law divides by none
         return pack_values(_H, head, extra=(g.scale, inv_q, g.beta_pow,

@@ -1,5 +1,5 @@
 """Named finite-time designs: ``paper`` (as printed), ``tuned`` (the repair, the default) and
-``backstepping`` (the tuned gains with tau = 0, asymptotic), and ``tuned-nominal`` (the
+``backstepping`` (the tuned gains with tau = 0, asymptotic, a fixed), and ``tuned-nominal`` (the
 earlier default, tuned on the nominal plant alone, kept for comparison).
 
 The repair (docs/controller.md): the chain is scaled to unit gain, the gains come from pole
@@ -35,8 +35,12 @@ def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
     if name in ("tuned", "backstepping"):
         beta = tuple(gains_from_poles(entry.tuned_poles))
         d = FiniteTimeDesign(name="tuned", beta=beta, gamma=entry.tuned_gamma, rbf=rbf,
-                             chain_scaling=True, a_factor=entry.tuned_a_factor)
-        return d if name == "tuned" else d.with_(tau=0.0, name="backstepping")
+                             chain_scaling=True, a_factor=entry.tuned_a_factor,
+                             a_estimator=entry.tuned_a_estimator)
+        # backstepping: the same gains and a_factor with tau = 0, without the estimator of
+        # a: with it the linear law diverges from the 60 degree start within 45 ms (a_hat's
+        # early move shifts z_1 by up to 0.4 rad, which a linear law passes on uncompressed)
+        return d if name == "tuned" else d.with_(tau=0.0, name="backstepping", a_estimator=0.0)
     if name == "tuned-nominal":
         if entry.nominal_tuned_poles is None:
             raise ConfigError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "

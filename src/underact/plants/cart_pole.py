@@ -280,6 +280,11 @@ register_plant(PlantEntry(
     # Gamma: at 1e-4 (the rotary pendulum's) the large-angle scenario settles only for
     # scattered pole sets; 1e-3 settles the whole neighbourhood above
     tuned_gamma=1e-3, options=(),
+    # adapting a (docs/robustness.md) from the nominal a; the gains are the earlier ones
+    tuned_a_estimator=50.0,
+    designed_for={"spread": 0.2, "distribution": "each of M_c, m, l, J times an independent "
+                  "factor uniform in [0.8, 1.2]", "scenarios": ("near-upright", "large-angle"),
+                  "how": "the earlier gains with the estimator of a, checked on 300 draws"},
     nominal_tuned_poles=tuple(-1.3 * 2.75**k for k in (3, 2, 1, 0)), nominal_tuned_gamma=1e-3,
     # z1 in m, z2 in m/s, z3 in rad, z4 in rad/s: each scale is the range z reaches in the
     # large-angle scenario (z1(0) = 0.57 m, |z1| up to 1.4 m, |z2| 3.7 m/s, |z4| 9.2 rad/s),

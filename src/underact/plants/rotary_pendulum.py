@@ -309,18 +309,22 @@ SCENARIOS = {
 register_params_type(RotaryPendulumParams, RotaryPendulum)
 
 # the uncertainty set the default design of the QUBE was tuned for (docs/robustness.md)
-ROBUST_SET_QUBE = {"spread": 0.2, "n_plants": 100, "seed": 0,
+ROBUST_SET_QUBE = {"spread": 0.2,
                    "distribution": "each of m, l, J, L, I times an independent factor uniform "
                                    "in [0.8, 1.2]",
-                   "scenarios": ("near-upright", "paper-1")}
+                   "scenarios": ("near-upright", "paper-1"),
+                   "how": "the earlier gains with the estimator of a; checked on 300 draws "
+                          "(seed 1) against tune --robust (100 draws, seed 0)"}
 register_plant(PlantEntry(
     name="qube-servo-2", description="Quanser QUBE-Servo 2 rotary pendulum (default)",
     plant_class=RotaryPendulum, make=_qube_servo_2, scenarios=SCENARIOS,
     reproduce_scenarios=("paper-1", "paper-2", "near-upright"),
-    # linear-analog poles (1/s) of the repaired design: beta = (3, 12, 48, 192)
+    # linear-analog poles (1/s) of the repaired design: beta = (3, 12, 48, 192), and the
+    # estimator of a (docs/robustness.md), which makes it robust to the uncertainty of
+    # ROBUST_SET_QUBE; `tune --robust --a-estimator 50` found no significantly better gains
     tuned_poles=(-125.34583934290603, -50.69732926226456, -11.361545240781233,
                  -4.595286154048145),
-    tuned_gamma=1e-4,
+    tuned_gamma=1e-4, tuned_a_estimator=50.0, designed_for=ROBUST_SET_QUBE,
     # the earlier default, tuned on the nominal plant: beta = (3, 12, 48, 192)
     nominal_tuned_poles=(-125.34583934290603, -50.69732926226456, -11.361545240781233,
                          -4.595286154048145),
@@ -333,7 +337,11 @@ register_plant(PlantEntry(
     # beta = (1.5, 6, 18, 48)
     tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j, -7.190312475864592,
                  -2.232346938055109),
-    tuned_gamma=1e-4, nominal_tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j,
+    tuned_gamma=1e-4,
+    nominal_tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j,
                          -7.190312475864592, -2.232346938055109),
-    nominal_tuned_gamma=1e-4, options=("model",),
+    nominal_tuned_gamma=1e-4, options=("model",), tuned_a_estimator=50.0,
+    designed_for={"spread": 0.2, "distribution": "each of m, l, J, L, I times an independent "
+                  "factor uniform in [0.8, 1.2]", "scenarios": ("near-upright", "paper-1"),
+                  "how": "the earlier gains with the estimator of a, checked on 300 draws"},
     source="Quanser SRV02 / ROTPEN user manual"))

@@ -46,7 +46,9 @@ class ReferenceFiniteTime:
     ``law(z, w) -> (u, w')`` on normal coordinates z (..., n) and weights w (..., M + 1).
     """
 
-    def __init__(self, design, scale, phi_n_sign: float, g_beta: float, g_theta: float):
+    def __init__(self, design, scale, phi_n_sign: float, g_beta: float, g_theta: float,
+                 estimator: dict | None = None):
+        self.estimator = estimator  # constants of the estimator of a, or None
         self.design = design
         self.n = design.n
         self.scale = np.asarray(scale, float)
@@ -58,7 +60,38 @@ class ReferenceFiniteTime:
     @classmethod
     def of(cls, ctrl: FiniteTimeController) -> ReferenceFiniteTime:
         g = ctrl.gains
-        return cls(ctrl.design, g.scale, g.phi_n_sign, g.g_beta, g.g_theta)
+        est = None
+        if ctrl.adapts_a:
+            est = {**ctrl.estimator_constants(), "a_nf": float(ctrl.normal_form.a),
+                   "lam": float(ctrl.design.a_estimator), "m1": ctrl.design.rbf.n_weights}
+        return cls(ctrl.design, g.scale, g.phi_n_sign, g.g_beta, g.g_theta, est)
+
+    def estimate(self, z, w):
+        """(z with a_hat, w' of the estimator's states) for a design that adapts a."""
+        c = self.estimator
+        z = np.asarray(z, float)
+        E = np.asarray(w, float)[..., c["m1"]:]
+        qu, qud = z[..., 2], z[..., 3]
+        sn, cs = np.sin(qu), np.cos(qu)
+        qad = z[..., 1] - c["a_nf"] * qud / cs
+        F = E[..., :5]
+        R = E[..., 5:14].reshape(E.shape[:-1] + (3, 3))
+        b = E[..., 14:17]
+        signals = np.stack([qud, cs * qad, sn * qud * qad, sn, sn * cs * qad**2], axis=-1)
+        dF = c["lam"] * (signals - F)
+        y = dF[..., 1] + F[..., 2]  # H[c q_a''] = lam (c q_a' - H[c q_a']) + H[s q_u' q_a']
+        psi = np.stack([-dF[..., 0], F[..., 3], F[..., 4]], axis=-1)
+        r = y - psi @ np.array([c["a0"], c["g0"], c["k0"]]) + F[..., 0] * c["d0"]
+        phi = psi * np.array([c["a0"], c["s_g"], c["s_k"]])
+        dR = phi[..., :, None] * phi[..., None, :]
+        db = phi * r[..., None]
+        delta = np.linalg.solve(R, b[..., None])[..., 0]
+        a_hat = np.clip(c["a0"] * (1.0 + delta[..., 0]), c["a_lo"], c["a_hi"])
+        zc = z.copy()
+        zc[..., 0] = z[..., 0] + (a_hat - c["a_nf"]) * np.arctanh(sn)
+        zc[..., 1] = z[..., 1] + (a_hat - c["a_nf"]) * qud / cs
+        dE = np.concatenate([dF, dR.reshape(dR.shape[:-2] + (9,)), db], axis=-1)
+        return zc, dE
 
     def errors(self, z) -> np.ndarray:
         """e_1..e_n of eq. (14): e_k = spow(w_k, 1/q_k) - spow(w_kd, 1/q_k), w_{k+1,d} =
@@ -73,6 +106,10 @@ class ReferenceFiniteTime:
 
     def law(self, z, w):
         d = self.design
+        dE = None
+        if self.estimator is not None:  # adapting a: the law runs on z of a_hat
+            z, dE = self.estimate(z, w)
+            w = np.asarray(w, float)[..., :self.estimator["m1"]]
         e_n = self.errors(z)[..., -1]
         feat = d.rbf.features(z)
         th = np.einsum("...i,...i->...", np.asarray(w, float), feat)
@@ -81,6 +118,8 @@ class ReferenceFiniteTime:
         rate = feat * drive[..., None]
         if d.leak:
             rate = rate - d.leak * np.asarray(w, float)
+        if dE is not None:
+            return u, np.concatenate([d.gamma * rate, dE], axis=-1)
         return u, d.gamma * rate
 
 
