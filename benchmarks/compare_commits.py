@@ -42,8 +42,10 @@ print(json.dumps({{"wall": wall, "steps": float(np.sum(np.round(b.t_reached / 1e
 _NEW = """
 import time, numpy as np, underact as ua
 nom = ua.plant_params("qube-servo-2")
-ctrl = ua.FiniteTimeController(ua.preset_design("tuned", ua.plant_entry("qube-servo-2")), nom,
-                               warn=False)
+design = ua.preset_design("tuned", ua.plant_entry("qube-servo-2"))
+if hasattr(design, "a_estimator"):  # the fixed loop: a not adapted (86 states)
+    design = design.with_(a_estimator=0.0)
+ctrl = ua.FiniteTimeController(design, nom, warn=False)
 plants = ua.random_plants(nom, {runs}, spread=0.2, seed=0)
 x0 = np.tile([-np.pi / 4, 0.0, np.pi / 3, 0.0], ({runs}, 1))
 ua.simulate(plants[:1], ctrl, x0[:1], t_final=1e-4)

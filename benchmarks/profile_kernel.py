@@ -106,7 +106,7 @@ def main() -> None:
     nominal = entry.params()
     plant = RotaryPendulum(nominal)
     nf = plant.normal_form()
-    base = ua.preset_design("tuned", entry)
+    base = ua.preset_design("tuned-nominal", entry)  # the fixed loop (a not adapted)
     x = np.array([0.1, 0.5, 0.05, 0.3])
     z = nf.to_normal(x)
     rows = []

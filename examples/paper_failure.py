@@ -16,7 +16,8 @@ VARIANTS = {
     "paper, Gamma = 0 (no adaptation)": {"gamma": 0.0},
     "paper, Gamma = 1e-4": {"gamma": 1e-4},
     "paper gains + chain scaling, Gamma = 1e-4": {"gamma": 1e-4, "chain_scaling": True},
-    "tuned (pole placement + scaling + Gamma = 1e-4)": None,
+    "tuned (pole placement + scaling + Gamma = 1e-4)": "tuned-nominal",
+    "tuned, adapting a (the default)": "tuned",
 }
 
 
@@ -29,7 +30,8 @@ def main() -> None:
     for scenario in ("near-upright", "paper-1"):
         print(f"\n{scenario}:")
         for label, change in VARIANTS.items():
-            design = ua.preset_design("tuned", entry) if change is None else paper.with_(**change)
+            design = (ua.preset_design(change, entry) if isinstance(change, str)
+                      else paper.with_(**change))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 m = run_scenario(scenario, controller=design).metrics

@@ -47,7 +47,9 @@ class _WallCap(Exception):
 def _setup(runs: int, seed: int):
     entry = plant_entry("qube-servo-2")
     nominal = entry.params()
-    ctrl = FiniteTimeController(preset_design("tuned", entry), nominal, warn=False)
+    # the fixed benchmark loop: the repaired design with a not adapted (86 states), the same
+    # loop in every release; benchmarks/estimator_cost.py times the default's estimator
+    ctrl = FiniteTimeController(preset_design("tuned-nominal", entry), nominal, warn=False)
     plants = random_plants(nominal, runs, spread=0.2, seed=seed)
     x0 = np.tile(np.asarray(entry.scenario("paper-1").x0, float), (runs, 1))
     return nominal, ctrl, plants, x0

@@ -144,3 +144,24 @@ def test_cli_analyze(tmp_path, capsys):
     assert not bad.exists()
     assert main(["analyze", "upside-down", "--out", str(bad)]) == 2
     assert not bad.exists()
+
+
+def test_linear_analog_of_the_adaptive_design_at_its_limit(entry, nominal):
+    """The default adapts a: linearised with a_hat frozen at each plant's own a, its tau = 0
+    analog is Hurwitz on all 300 draws and all 32 vertices at +-20 %, where the same gains
+    with a fixed at a_nom are unstable on 47 draws (the leak's side, a_true > a_nom)."""
+    from underact.analysis.robustness import linear_analog_report
+    from underact.controllers.files import make_controller
+
+    draws = ua.random_plants(nominal, 300, spread=0.2, seed=1)
+    adapt = linear_analog_report(nominal, make_controller("tuned", "qube-servo-2"), draws)
+    fixed = linear_analog_report(nominal, make_controller("tuned-nominal", "qube-servo-2"),
+                                 draws)
+    assert "a_hat frozen at each plant's a" in adapt.linearised
+    assert adapt.n_unstable == 0 and adapt.n_unstable_vertices == 0
+    assert fixed.n_unstable == 47
+    bad = ~fixed.hurwitz
+    assert np.all(fixed.a_ratio[bad] > 1.0)
+    # on the nominal plant the two coincide (a_hat = a_nom)
+    np.testing.assert_allclose(adapt.nominal_eigenvalues, fixed.nominal_eigenvalues,
+                               rtol=1e-6)

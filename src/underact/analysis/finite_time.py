@@ -48,9 +48,14 @@ class Lemma1Bound:
 
 
 def lyapunov_along(result: SimulationResult, controller: FiniteTimeController) -> tuple:
-    """(t, V) with V = sum_k |e_k|^(1+S)/(1+S) along the stored trajectory."""
+    """(t, V) with V = sum_k |e_k|^(1+S)/(1+S) along the stored trajectory (for a design that
+    adapts a, on the z the law used: eq. (7) with a_hat from the stored controller state)."""
     S = controller.design.S
-    e = ReferenceFiniteTime.of(controller).errors(controller.normal_form.to_normal(result.x))
+    ref = ReferenceFiniteTime.of(controller)
+    z = controller.normal_form.to_normal(result.x)
+    if controller.adapts_a:
+        z = ref.estimate(z, result.theta_hat)[0]
+    e = ref.errors(z)
     V = np.sum(np.abs(e) ** (1.0 + S), axis=-1) / (1.0 + S)
     return result.t, V
 

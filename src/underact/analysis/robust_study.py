@@ -160,7 +160,7 @@ class RobustStudy:
         lines = [f"{self.plant}: {self.n_plants} plants, every uncertain parameter uniform in "
                  f"+-{100 * self.spread:g} % (seed {self.seed}); a_true/a_nom over the box "
                  f"{self.a_ratio_box[0]:.3f} .. {self.a_ratio_box[1]:.3f}"]
-        head = ["controller", "a_factor", "analog unstable", "worst vertex (1/s)",
+        head = ["controller", "a_factor (start)", "analog unstable", "worst vertex (1/s)",
                 "breaking direction"]
         for sc in self.scenarios:
             head += [f"{sc}: settled (95 % CI)", "div", "neither", "median t_s (s)",
@@ -171,7 +171,10 @@ class RobustStudy:
             g = r.gradient_at_worst_vertex
             top = max(g, key=lambda k: abs(g[k])) if g else "-"
             af = s.description.get("a_factor")
-            row = [s.controller, "-" if af is None else f"{af:.3g}",
+            a_txt = "-" if af is None else f"{af:.3g}"
+            if s.description.get("a_estimator"):
+                a_txt += " (adapted)"
+            row = [s.controller, a_txt,
                    f"{r.n_unstable}/{r.n_plants}", f"{r.worst_vertex_abscissa:+.3g}",
                    f"{top} {'up' if g.get(top, 0) > 0 else 'down'} "
                    f"(cos with a: {r.gradient_alignment_with_a:+.2f})"]
@@ -181,6 +184,7 @@ class RobustStudy:
                 row += [f"{o.n_settled}/{o.n} ({100 * lo:.1f}-{100 * hi:.1f} %)",
                         str(o.n_diverged), str(o.n_neither),
                         "-" if math.isnan(med) else f"{med:.3f}",
+                        "-" if o.n_diverged == o.n else
                         f"{o.peak_abs_u_quantile(0.5):.3g} / {o.peak_abs_u_quantile(0.95):.3g}"]
             rows.append(row)
         widths = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
@@ -210,6 +214,7 @@ def _describe_controller(ctrl) -> dict:
     design = getattr(base, "design", None)
     if design is not None and hasattr(design, "a_factor"):
         d["a_factor"] = float(design.a_factor)
+        d["a_estimator"] = float(getattr(design, "a_estimator", 0.0))
         d["beta"] = list(design.beta)
         d["tau"] = design.tau
     return d

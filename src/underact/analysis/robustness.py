@@ -102,10 +102,13 @@ def linear_analog_controller(controller) -> tuple[object, str]:
         if tau is None or float(tau) != 0.0:
             analog = FiniteTimeController(base.design.with_(tau=0.0), base.nominal_plant,
                                           warn=False)
+            ahat = ", a_hat frozen at each plant's a" if base.adapts_a else ""
             return analog, (f"linear analog of {base.name!r} (tau = "
                             f"{base.design.exponents[1] - 1:.4g} -> 0: eq. 14/51 with every "
-                            f"power 1), Theta_hat = 0{sat}")
-        return base, f"{base.name!r} (tau = 0, linear backstepping law), Theta_hat = 0{sat}"
+                            f"power 1), Theta_hat = 0{ahat}{sat}")
+        ahat = ", a_hat frozen at each plant's a" if base.adapts_a else ""
+        return base, (f"{base.name!r} (tau = 0, linear backstepping law), Theta_hat = "
+                      f"0{ahat}{sat}")
     return base, f"{getattr(base, 'name', type(base).__name__)!r} as compiled, state = 0{sat}"
 
 
@@ -118,8 +121,19 @@ def _probe_states(n: int, eps: float) -> np.ndarray:
     return X
 
 
-def _control_at(ctrl, X: np.ndarray) -> np.ndarray:
-    w = np.zeros(int(getattr(ctrl, "n_states", 0)))
+def _adapts_a(ctrl) -> bool:
+    return bool(getattr(ctrl, "adapts_a", False))
+
+
+def _control_at(ctrl, X: np.ndarray, true_plant=None) -> np.ndarray:
+    """u at the probe states, the controller's state frozen: Theta_hat = 0 and, for a design
+    that adapts a, a_hat at the true plant's a (the estimator's limit)."""
+    if _adapts_a(ctrl):
+        if true_plant is None:
+            raise ConfigError("a design that adapts a is linearised on a given true plant")
+        w = ctrl.state_with_a_hat(plant_for(true_plant).normal_form().a)
+    else:
+        w = np.zeros(int(getattr(ctrl, "n_states", 0)))
     return np.asarray(ctrl.control(0.0, X, w), dtype=np.float64).reshape(len(X))
 
 
@@ -170,7 +184,7 @@ def closed_loop_jacobian(true_params, controller, eps: float = DEFAULT_EPS, *,
     plant = plant_for(true_params)
     ctrl = linear_analog_controller(controller)[0] if linearise else unwrap(controller)[0]
     X = _probe_states(plant.n_states, eps)
-    return _jacobian_from(plant, X, _control_at(ctrl, X), eps)
+    return _jacobian_from(plant, X, _control_at(ctrl, X, plant), eps)
 
 
 def spectral_abscissa(A) -> float:
@@ -465,10 +479,14 @@ def linear_analog_report(nominal_params, design_or_controller_factory, plants, *
     ctrl, what = linear_analog_controller(ctrl0)
     n = nominal_plant.n_states
     X = _probe_states(n, eps)
-    U = _control_at(ctrl, X)  # the law knows only the nominal plant: same u for every plant
+    # the law knows only the nominal plant: the same u for every plant, except that a design
+    # adapting a is frozen at each plant's own a (where its estimator converges)
+    U = None if _adapts_a(ctrl) else _control_at(ctrl, X)
 
     def jac(params) -> np.ndarray:
-        return _jacobian_from(plant_for(params), X, U, eps)
+        plant = plant_for(params)
+        return _jacobian_from(plant, X, U if U is not None else _control_at(ctrl, X, plant),
+                              eps)
 
     def abscissa_at(factors: dict) -> float:
         return spectral_abscissa(jac(nominal.perturbed(**factors)))

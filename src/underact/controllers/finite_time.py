@@ -451,6 +451,16 @@ class FiniteTimeController(ControllerBase):
             w[o + 14] = r0 * (self.design.a_factor - 1.0)
         return w
 
+    def state_with_a_hat(self, a: float) -> np.ndarray:
+        """The initial state with the estimator's prior moved so that a_hat = a (the
+        adaptation frozen at a; used to linearise the loop at the estimator's limit)."""
+        if not self.adapts_a:
+            raise ConfigError("a_hat: this design does not adapt a (a_estimator = 0)")
+        w = self.initial_state()
+        w[self.design.rbf.n_weights + 14] = self.design.a_estimator_prior * (
+            float(a) / self.a_nominal - 1.0)
+        return w
+
     def a_hat(self, w) -> float:
         """The estimate of a held in controller state w (a_estimator > 0), projected."""
         if not self.adapts_a:

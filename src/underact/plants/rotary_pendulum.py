@@ -334,14 +334,18 @@ register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
     plant_class=RotaryPendulum, make=_rotpen, scenarios=SCENARIOS,
     reproduce_scenarios=("paper-1", "paper-2", "near-upright"),
-    # beta = (1.5, 6, 18, 48)
-    tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j, -7.190312475864592,
-                 -2.232346938055109),
-    tuned_gamma=1e-4,
+    # the default, robust: `underact tune near-upright paper-1 --plant rotpen --robust
+    # --plants 100 --budget 24 --seed 0 --a-estimator 50` (lambda, spread, Gamma, a_factor
+    # below, as found); on 300 other draws it settles 300 and 296 where the earlier gains
+    # with the same estimator settle 300 and 270 (docs/robustness.md)
+    tuned_poles=tuple(-5.36690998413933 * 2.5582889302619467**k for k in (3, 2, 1, 0)),
+    tuned_gamma=0.00013858316293787216, tuned_a_factor=1.4113014037738343,
+    # the earlier default, tuned on the nominal plant: beta = (1.5, 6, 18, 48)
     nominal_tuned_poles=(-19.28867029 + 10.60164067j, -19.28867029 - 10.60164067j,
                          -7.190312475864592, -2.232346938055109),
     nominal_tuned_gamma=1e-4, options=("model",), tuned_a_estimator=50.0,
     designed_for={"spread": 0.2, "distribution": "each of m, l, J, L, I times an independent "
                   "factor uniform in [0.8, 1.2]", "scenarios": ("near-upright", "paper-1"),
-                  "how": "the earlier gains with the estimator of a, checked on 300 draws"},
+                  "how": "tune --robust with the estimator of a on 100 draws (seed 0), "
+                         "checked on 300 others (seed 1)"},
     source="Quanser SRV02 / ROTPEN user manual"))
