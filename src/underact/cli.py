@@ -57,6 +57,10 @@ def _positive_int(name: str):
     return _number_arg(name, int, lambda v: v >= 1, ">= 1")
 
 
+def _seed_arg(name: str = "--seed"):
+    return _number_arg(name, int, lambda v: v >= 0, "an integer >= 0")
+
+
 def _fmt(v, spec: str = ".4g") -> str:
     if v is None:
         return "-"
@@ -207,6 +211,12 @@ def cmd_list(args) -> int:
     for name in plant_names():
         e = plant_entry(name)
         print(f"  {name:16s} {e.description}")
+        d = e.designed_for
+        if d:
+            est = (f"adapts a ({e.tuned_a_estimator:g} 1/s)" if e.tuned_a_estimator
+                   else f"a_factor {e.tuned_a_factor:g}")
+            print(f"      default 'tuned': {est}; made for +-{100 * d['spread']:g} % on every "
+                  f"uncertain parameter ({d.get('how', '')})")
         for sc in e.scenarios.values():
             print(f"      {sc.name:18s} {sc.description}")
     print("controllers (--controller, or a .toml design file):")
@@ -452,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     t.add_argument("--budget", type=_positive_int("--budget"), default=40,
                    help="number of designs evaluated (default: %(default)s)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the initial simplex")
+    t.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the initial simplex")
     t.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
     t.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
     t.add_argument("--out", default="tuned-design.toml", help="design file to write "
@@ -494,7 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "(default: %(default)g)")
     an.add_argument("--plants", type=_positive_int("--plants"), default=300,
                     help="number of sampled plants (default: %(default)s)")
-    an.add_argument("--seed", type=int, default=1, help="seed of the draws (default: "
+    an.add_argument("--seed", type=_seed_arg(), default=1, help="seed of the draws (default: "
                     "%(default)s)")
     an.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
     an.add_argument("--t-final", type=_positive_float("--t-final"), default=None,
@@ -518,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RK4 step (default: %(default)g)")
     b.add_argument("--wall-cap", type=_positive_float("--wall-cap"), default=20.0,
                    help="wall-time cap in seconds for each alternative (default: %(default)g)")
-    b.add_argument("--seed", type=int, default=0, help="seed of the random plants")
+    b.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the random plants")
     b.add_argument("--no-memory", action="store_true",
                    help="skip the 10 000-run memory measurement")
     b.add_argument("--json", default=None, metavar="FILE", help="also write the numbers here")
@@ -526,9 +536,31 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--dt -1e-4`` as ``--dt=-1e-4``: argparse reads a token that starts with '-' as an
+    option, so the range check never saw a negative number and said "expected one argument"."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if tok.startswith("--") and "=" not in tok and nxt is not None and nxt.startswith("-"):
+            try:
+                float(nxt)
+            except ValueError:
+                pass
+            else:
+                out.append(f"{tok}={nxt}")
+                i += 2
+                continue
+        out.append(tok)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
     except (UnderactError, ValueError) as exc:

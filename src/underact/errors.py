@@ -19,3 +19,22 @@ class ConfigError(UnderactError, ValueError):
 
 class DivergenceError(UnderactError, RuntimeError):
     """A simulation diverged (raised only where a caller asks for it)."""
+
+
+def check_fields(d, *, what: str, required: tuple = (), allowed: tuple = ()) -> dict:
+    """``d`` as a dict, or a ConfigError naming the missing or unknown field of ``what``.
+
+    ``allowed`` lists every accepted key (the required ones included); the message names
+    them, so a misspelt key gets the right spelling back.
+    """
+    if not isinstance(d, dict):
+        raise ConfigError(f"{what}: expected a table of fields, got {type(d).__name__}")
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise ConfigError(f"{what}: missing field {missing[0]!r} (required: "
+                          f"{', '.join(required)})")
+    unknown = sorted(k for k in d if k not in allowed)
+    if unknown:
+        raise ConfigError(f"{what}: unknown field {unknown[0]!r}; allowed: "
+                          f"{', '.join(allowed)}")
+    return d

@@ -165,3 +165,24 @@ def test_linear_analog_of_the_adaptive_design_at_its_limit(entry, nominal):
     # on the nominal plant the two coincide (a_hat = a_nom)
     np.testing.assert_allclose(adapt.nominal_eigenvalues, fixed.nominal_eigenvalues,
                                rtol=1e-6)
+
+
+def test_cli_tune_a_options(tmp_path, capsys):
+    """Bad --a-factor / --a-estimator values are refused with exit 2, nothing written."""
+    out = tmp_path / "d.toml"
+    for argv, msg in ((["--a-factor", "-1"], "--a-factor"), (["--a-factor", "best"], "--a-factor"),
+                      (["--a-factor", "search"], "--robust"),
+                      (["--a-estimator", "-5"], "--a-estimator")):
+        try:
+            rc = main(["tune", "near-upright", "--budget", "1", "--out", str(out), *argv])
+        except SystemExit as exc:  # argparse's one-line error
+            rc = exc.code
+        assert rc == 2
+        assert msg in capsys.readouterr().err
+        assert not out.exists()
+    assert main(["tune", "near-upright", "--budget", "1", "--t-final", "2", "--a-estimator",
+                 "50", "--out", str(out)]) == 0
+    d = load_design(out)
+    assert d["a_estimator"] == 50.0 and "a_bounds" in d
+    c = controller_from_dict(d, ua.plant_params("qube-servo-2"))
+    assert c.adapts_a

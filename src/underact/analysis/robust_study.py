@@ -301,7 +301,8 @@ def plot_study(study: RobustStudy, path) -> None:
         ax.axhline(0.0, color="k", lw=0.8)
         af = s.description.get("a_factor")
         if af is not None:
-            ax.axvline(af, color="tab:blue", lw=0.8, ls="--", label=f"a_factor {af:.3g}")
+            what = ("a_hat(0)/a_nom" if s.description.get("a_estimator") else "a_factor")
+            ax.axvline(af, color="tab:blue", lw=0.8, ls="--", label=f"{what} {af:.3g}")
         ax.set_yscale("symlog", linthresh=1.0, linscale=0.6)
         ax.set_title(s.controller, fontsize=10)
         ax.set_xlabel("a_true / a_nom")

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, check_fields
 from ..networks.rbf import RBFNetwork, grid_scratch_size, rbf_features_nb
 from ..normal_forms.shape_variable import chain_coefficients, input_gain
 from ..parts import STATUS_CONTROLLER, Hooks, hook, layout, pack_values
@@ -132,10 +132,31 @@ class FiniteTimeDesign:
 
     @classmethod
     def from_dict(cls, d: dict) -> FiniteTimeDesign:
-        d = dict(d)
+        """A design from its :meth:`to_dict` (a design file's [controller] table); a missing,
+        unknown or ill-typed field is a ConfigError that names it."""
+        from dataclasses import fields
+
+        names = tuple(f.name for f in fields(cls))
+        d = dict(check_fields(d, what="finite-time controller", required=("name", "beta", "gamma"),
+                              allowed=("kind",) + names))
+        try:
+            return cls._from_checked(d)
+        except (TypeError, ValueError, KeyError) as exc:
+            raise ConfigError(f"finite-time controller: malformed field ({exc})") from None
+
+    @classmethod
+    def _from_checked(cls, d: dict) -> FiniteTimeDesign:
         rbf = d.pop("rbf", None)
         d.pop("kind", None)
+        if not isinstance(d["beta"], (list, tuple)):
+            raise ConfigError(f"finite-time controller beta: expected a list of numbers, got "
+                              f"{d['beta']!r}")
+        if isinstance(d["gamma"], bool) or not isinstance(d["gamma"], (int, float)):
+            raise ConfigError(f"finite-time controller gamma: expected a number, got "
+                              f"{d['gamma']!r}")
         if rbf is not None:
+            check_fields(rbf, what="finite-time controller rbf", required=("sigma", "input_scale"),
+                         allowed=("sigma", "input_scale", "levels", "centers"))
             levels = rbf.get("levels")
             if "centers" not in rbf:
                 if levels is None:

@@ -77,6 +77,10 @@ class LQRController(ControllerBase):
 
     @classmethod
     def from_dict(cls, d: dict, nominal) -> LQRController:
+        """From :meth:`to_dict` (K is recomputed from Q and R); unknown fields are refused."""
+        from ..errors import check_fields
+
+        check_fields(d, what="lqr controller", allowed=("kind", "name", "K", "Q", "R"))
         return cls(nominal, Q=d.get("Q"), R=d.get("R"), name=d.get("name", "lqr"))
 
 

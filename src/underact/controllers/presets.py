@@ -58,11 +58,13 @@ def _builder(name: str):
                                                        warn=False)
 
 
-register_controller(ControllerEntry("tuned", "the repaired finite-time design (default)",
+register_controller(ControllerEntry("tuned", "the repaired finite-time design, adapting a "
+                                    "(default)",
                                     _builder("tuned")))
 register_controller(ControllerEntry("paper", "the finite-time design exactly as printed",
                                     _builder("paper")))
 register_controller(ControllerEntry("tuned-nominal", "the earlier default, tuned on the "
                                     "nominal plant (a_factor 1)", _builder("tuned-nominal")))
-register_controller(ControllerEntry("backstepping", "the tuned gains with tau = 0 (asymptotic)",
+register_controller(ControllerEntry("backstepping", "the tuned gains with tau = 0 "
+                                    "(asymptotic), a fixed",
                                     _builder("backstepping")))

@@ -125,7 +125,18 @@ class SlidingModeController(ControllerBase):
 
     @classmethod
     def from_dict(cls, d: dict, nominal) -> SlidingModeController:
-        poles = tuple(complex(p) if isinstance(p, str) else float(p) for p in d["surface_poles"])
+        """From :meth:`to_dict`; a missing or unknown field is a ConfigError naming it."""
+        from ..errors import check_fields
+
+        check_fields(d, what="sliding-mode controller", required=("surface_poles", "k", "eta",
+                                                                   "phi"),
+                     allowed=("kind", "name", "surface_poles", "k", "eta", "phi", "phi_min"))
+        try:
+            poles = tuple(complex(p) if isinstance(p, str) else float(p)
+                          for p in d["surface_poles"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"sliding-mode controller surface_poles: expected a list of "
+                              f"numbers, got {d['surface_poles']!r}") from None
         return cls(nominal, SlidingModeDesign(surface_poles=poles, k=d["k"], eta=d["eta"],
                                               phi=d["phi"], name=d.get("name", "sliding-mode")),
                    phi_min=d.get("phi_min"))
