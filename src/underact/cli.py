@@ -123,8 +123,12 @@ def cmd_reproduce(args) -> int:
     from .plotting import write_paper_figures
     from .scenarios import run_scenario
 
+    from .controllers.files import make_controller
+
     entry = plant_entry(args.plant)
     scenarios = entry.reproduce_scenarios
+    make_controller(args.controller, args.plant)  # a bad name or file fails before any output
+    _warn_unstable_gains([args.controller, "paper"], args.plant)
     out = Path(args.out)
     cfg_dir = out / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
@@ -163,17 +167,36 @@ def cmd_run(args) -> int:
     from .scenarios import run_scenario, simulate_from_config
 
     if args.config:
+        given = [opt for opt, set_ in (
+            ("SCENARIO", args.scenario is not None), ("--plant", args.plant != "qube-servo-2"),
+            ("--dt", args.dt != 1e-4), ("--t-final", args.t_final is not None),
+            ("--controller", args.controller != "tuned"), ("--u-max", args.u_max is not None),
+            ("--damping", args.damping), ("--model", args.model is not None),
+            ("--literal-disturbance", args.literal_disturbance)) if set_]
+        if given:
+            raise UnderactError(f"--config: replays a saved run exactly; {', '.join(given)} "
+                                f"cannot be given with it (edit the file, or run the scenario "
+                                f"without --config)")
         try:
             cfg = json.loads(Path(args.config).read_text())
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        except UnicodeDecodeError:
+            raise UnderactError(f"--config: {args.config} is not a text (JSON) file") from None
+        except (OSError, json.JSONDecodeError) as exc:
             raise UnderactError(f"--config: cannot read {args.config}: {exc}") from None
         if isinstance(cfg, dict) and "config" in cfg:
             cfg = cfg["config"]
+        need = ("plant", "controller", "x0", "t_final", "dt")
+        if not isinstance(cfg, dict) or not all(k in cfg for k in need):
+            raise UnderactError(f"--config: {args.config} is not a run configuration (a run's "
+                                f"config has the fields {', '.join(need)}); use a file from "
+                                f"DIR/configs/ of 'underact reproduce' or one 'run --out' wrote")
         res = simulate_from_config(cfg, progress=_progress(args))
         name = f"{res.config.get('scenario', 'run')}_{res.config.get('controller_name', 'x')}"
     else:
         if args.scenario is None:
             raise UnderactError("run: give a SCENARIO or --config FILE")
+        plant_entry(args.plant).scenario(args.scenario)
+        _warn_unstable_gains([args.controller], args.plant)
         res = run_scenario(args.scenario, plant=args.plant, controller=args.controller,
                            dt=args.dt, t_final=args.t_final, damping=args.damping,
                            model=args.model, progress=_progress(args),
@@ -185,6 +208,7 @@ def cmd_run(args) -> int:
     m = res.metrics
     if m.saturated_fraction:
         print(f"saturated {100 * m.saturated_fraction:.1f} % of the time")
+    _hint_short_horizon(m.settled, m.diverged, float(res.config.get("t_final", 0.0)))
     if (res.config.get("controller") or {}).get("kind") == "finite-time":
         from .analysis.finite_time import lemma1_bound
         from .controllers.files import controller_from_dict
@@ -247,6 +271,12 @@ def cmd_compare(args) -> int:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
     controllers = default_controllers() + list(args.controller or [])
+    from .controllers.files import make_controller
+
+    for p in plants:
+        for c in controllers:
+            make_controller(c, p, u_max=args.u_max)  # a bad name or file fails here
+        _warn_unstable_gains(controllers, p)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
     runs = run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
@@ -323,6 +353,34 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def _hint_short_horizon(settled: bool, diverged: bool, t_final: float) -> None:
+    """Say why a run shorter than the settling hold cannot count as settled."""
+    from .observers.standard import Settling
+
+    hold = Settling.__dataclass_fields__["hold"].default
+    if not settled and not diverged and t_final <= hold:
+        print(f"note: --t-final {t_final:g} s is not longer than the {hold:g} s a run must stay "
+              f"in its band to count as settled; give a longer --t-final")
+
+
+def _warn_unstable_gains(names, plant: str) -> None:
+    """One line on stderr for each finite-time design whose linear analog is not Hurwitz."""
+    from .controllers.design import hurwitz_conditions, linear_analog_poles
+    from .controllers.files import make_controller
+    from .controllers.wrapped import unwrap
+
+    for name in dict.fromkeys(names):
+        base = unwrap(make_controller(name, plant))[0]
+        gains = getattr(base, "gains", None)
+        if gains is not None and not gains.hurwitz:
+            why = "; ".join(hurwitz_conditions(gains.beta)) or "a pole in the right half plane"
+            poles = ", ".join(f"{p:.3g}" for p in linear_analog_poles(gains.beta))
+            print(f"underact: warning: {name}: gains beta = {[float(b) for b in gains.beta]} are "
+                  f"not Hurwitz "
+                  f"({why}; poles {poles}): the design diverges (HurwitzWarning)",
+                  file=sys.stderr)
+
+
 def _a_factor_arg(text: str):
     if text == "search":
         return text
@@ -347,6 +405,8 @@ def cmd_tune(args) -> int:
         raise UnderactError(f"--out: a design file must end in .toml, got {args.out!r}")
     if not out.parent.exists():
         raise UnderactError(f"--out: directory {str(out.parent)!r} does not exist")
+    if out.exists() and not args.force:
+        raise UnderactError(f"--out: {args.out} exists; give --force to overwrite it")
     robust = (RobustSet(spread=args.uncertainty, n_plants=args.plants, seed=args.seed)
               if args.robust else None)
     a_factor = args.a_factor
@@ -365,6 +425,8 @@ def cmd_tune(args) -> int:
           f"{[round(b, 4) for b in res.design.beta]}")
     print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
           f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
+    if not res.feasible and args.t_final is not None:
+        _hint_short_horizon(False, False, args.t_final)
     best = min(res.history, key=lambda h: h["score"])
     unit = entry.plant_class.input_unit
     print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} {unit}, "
@@ -481,6 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the normal form's a as a multiple of the nominal one: a number, or "
                         "'search' (searched from the worst case over the set; the default "
                         "with --robust); without --robust the preset's value by default")
+    t.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     t.add_argument("--a-estimator", type=_number_arg("--a-estimator", float,
                                                       lambda v: v >= 0, ">= 0"),
                    default=None, metavar="BANDWIDTH",
@@ -563,6 +626,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print("underact: interrupted; files already written are kept", file=sys.stderr)
+        return 130
     except (UnderactError, ValueError) as exc:
         print(f"underact: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,87 @@
+"""Guards of the CLI: nothing is ignored, nothing half-written, unstable gains are named."""
+
+import pytest
+
+from underact import cli
+from underact.cli import main
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    out = tmp_path_factory.mktemp("saved")
+    assert main(["run", "near-upright", "--t-final", "0.05", "--out", str(out)]) == 0
+    (cfg,) = [p for p in out.glob("*.json")]
+    return cfg
+
+
+@pytest.mark.parametrize("extra,named", [(["near-upright"], "SCENARIO"),
+                                         (["--dt", "2e-4"], "--dt"),
+                                         (["--t-final", "1"], "--t-final"),
+                                         (["--controller", "lqr"], "--controller"),
+                                         (["--u-max", "0.05"], "--u-max")])
+def test_config_refuses_options_it_would_ignore(saved, capsys, extra, named):
+    assert main(["run", "--config", str(saved), *extra]) == 2
+    err = capsys.readouterr().err
+    assert named in err and "replays a saved run exactly" in err
+
+
+def test_config_replays(saved, capsys):
+    assert main(["run", "--config", str(saved)]) == 0
+    assert "near-upright" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("content,message", [('[1, 2]', "not a run configuration"),
+                                             ('{"runs": []}', "not a run configuration"),
+                                             (b"\x7fELF\x02\x01\xd0\xff", "not a text"),
+                                             ("{not json", "cannot read")])
+def test_config_that_is_not_a_run(tmp_path, capsys, content, message):
+    f = tmp_path / "c.json"
+    f.write_bytes(content if isinstance(content, bytes) else content.encode())
+    assert main(["run", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("argv", [["compare", "--controller", "nope"],
+                                  ["reproduce", "--controller", "nope.toml"],
+                                  ["analyze", "--controller", "nope"]])
+def test_no_output_folder_after_a_validation_error(tmp_path, argv):
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_tune_does_not_overwrite_without_force(tmp_path, capsys):
+    out = tmp_path / "d.toml"
+    out.write_text("keep me")
+    assert main(["tune", "near-upright", "--budget", "1", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err and out.read_text() == "keep me"
+    assert main(["tune", "near-upright", "--budget", "1", "--t-final", "2", "--out", str(out),
+                 "--force"]) == 0
+    assert out.read_text().startswith("[controller]")
+
+
+def test_unstable_gains_are_named(capsys):
+    assert main(["run", "near-upright", "--controller", "paper", "--t-final", "0.01"]) == 0
+    err = capsys.readouterr().err
+    assert "paper" in err and "not Hurwitz" in err and "beta_3 > beta_1 fails" in err
+    assert main(["run", "near-upright", "--t-final", "0.01"]) == 0
+    assert "Hurwitz" not in capsys.readouterr().err
+
+
+def test_interrupt_exits_130_with_one_line(monkeypatch, capsys):
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "cmd_list", interrupted)
+    assert main(["list"]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
+
+
+def test_short_horizon_gets_a_hint(capsys):
+    assert main(["run", "near-upright", "--t-final", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "not longer than the 1 s" in out
+    assert main(["run", "near-upright", "--t-final", "3"]) == 0
+    assert "not longer than" not in capsys.readouterr().out
