@@ -120,10 +120,9 @@ def _progress(args) -> bool:
 
 
 def cmd_reproduce(args) -> int:
+    from .controllers.files import make_controller
     from .plotting import write_paper_figures
     from .scenarios import run_scenario
-
-    from .controllers.files import make_controller
 
     entry = plant_entry(args.plant)
     scenarios = entry.reproduce_scenarios
