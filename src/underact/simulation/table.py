@@ -70,8 +70,21 @@ class SimulationResult:
         return self.normal_form.to_normal(self.x)
 
     @property
+    def n_weights(self) -> int:
+        """How many of the controller's states are the RBF weights Theta_hat (eq. 55): all
+        of them, except for a finite-time design that adapts a (its estimator follows)."""
+        c = self.config.get("controller") or {}
+        rbf = c.get("rbf") if c.get("kind") == "finite-time" else None
+        if not rbf:
+            return self.theta_hat.shape[-1]
+        centers = rbf.get("centers")
+        m = len(centers) if centers else len(rbf["levels"]) ** len(rbf["input_scale"])
+        return min(m + 1, self.theta_hat.shape[-1])
+
+    @property
     def theta_hat_norm(self) -> np.ndarray:
-        return np.linalg.norm(self.theta_hat, axis=-1)
+        """||Theta_hat||(t) over the RBF weights only."""
+        return np.linalg.norm(self.theta_hat[:, :self.n_weights], axis=-1)
 
     def summary(self) -> dict:
         keys = ("settled", "settling_time_s", "peak_abs_u", "control_energy",
