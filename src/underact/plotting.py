@@ -225,8 +225,9 @@ def figure_finite_time(results: dict[str, SimulationResult]):
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=8)
     axes[0][0].set_ylabel(f"{_unit(next(iter(results.values())), 0) or 'rad'} (log scale)")
-    fig.suptitle("Finite-time signature: the error falls ever faster down to the floor set by dt",
-                 fontsize=10)
+    sep = " " if len(results) > 1 else "\n"
+    fig.suptitle("Finite-time signature: the error falls ever faster" + sep
+                 + "down to the floor set by dt", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -289,8 +290,9 @@ def figure_decay(panels: dict[str, dict[str, SimulationResult]]):
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=8)
     axes[0][0].set_ylabel("‖(q_a, q_u)‖ (log scale)")
-    fig.suptitle("Decay of the error: exponential (straight line) against finite time "
-                 "(ever steeper, down to the floor set by dt)", fontsize=10)
+    sep = " " if len(panels) > 1 else "\n"
+    fig.suptitle("Decay of the error: exponential (straight line) against finite time" + sep
+                 + "(ever steeper, down to the floor set by dt)", fontsize=10)
     fig.tight_layout()
     return fig
 
