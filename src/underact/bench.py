@@ -1,8 +1,8 @@
 """Benchmark of the compiled engine against what a user would use instead.
 
 The closed loop is fixed so that figures stay comparable: qube-servo-2, the ``paper-1``
-initial state, plant parameters random within +-20 % (seeded), the tuned design with the
-3^4 = 81-node RBF (86 states), no early exit on settling. Every method runs in the same
+initial state, plant parameters random within +-20 % (seeded), the repaired design with a
+fixed (``tuned-nominal``) and the 3^4 = 81-node RBF (86 states), no early exit on settling. Every method runs in the same
 process and the same call; the alternatives run on a wall-time cap and report the
 simulated time they reached. Rates are RK4-equivalent step·runs per second:
 ``runs * simulated_time / dt / wall``.
@@ -266,7 +266,7 @@ def _cpu_count() -> int:
 
 def format_report(report: dict) -> str:
     lines = [f"machine: {report['machine']}",
-             f"closed loop: qube-servo-2, paper-1 start, +-20% parameters, tuned design "
+             f"closed loop: qube-servo-2, paper-1 start, +-20% parameters, tuned-nominal design "
              f"(86 states); {report['runs']} runs x {report['t_final']:g} s at dt = "
              f"{report['dt']:g} s",
              f"{'method':18s} {'wall (s)':>9s} {'simulated (s)':>14s} {'step·runs/s':>12s} "

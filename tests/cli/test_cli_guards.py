@@ -85,3 +85,17 @@ def test_short_horizon_gets_a_hint(capsys):
     assert "not longer than the 1 s" in out
     assert main(["run", "near-upright", "--t-final", "3"]) == 0
     assert "not longer than" not in capsys.readouterr().out
+
+
+def test_bench_quick_is_small(monkeypatch):
+    """--quick sets a smoke-sized benchmark (the numbers themselves are not asserted)."""
+    seen = {}
+
+    def fake(**kw):
+        seen.update(kw)
+        raise KeyboardInterrupt  # stop before any work
+
+    monkeypatch.setattr("underact.bench.run_benchmark", fake)
+    assert main(["bench", "--quick"]) == 130
+    assert seen["runs"] == 20 and seen["t_final"] == 1.0 and seen["wall_cap"] == 2.0
+    assert seen["memory"] is False
