@@ -280,8 +280,16 @@ def cmd_compare(args) -> int:
         _warn_unstable_gains(controllers, p)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
-    runs = run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
-                       t_final=args.t_final, progress=_progress(args))
+    runs: list = []
+    try:
+        run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
+                    t_final=args.t_final, progress=_progress(args), into=runs)
+    except KeyboardInterrupt:
+        if runs:
+            write_compare(Path(args.out), runs)
+        print(f"underact: interrupted; {len(runs)} complete runs written to {args.out}",
+              file=sys.stderr)
+        return 130
     write_compare(Path(args.out), runs)
     print(format_compare([r.record() for r in runs]))
     print(f"\nwrote {args.out}/compare.csv, compare.json, overlay_*.png, decay.png "
@@ -627,6 +635,8 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line (``argv`` without the program name; ``sys.argv`` by default) and
+    return the exit status: 0, 2 for a bad input (one line on stderr), 130 on Ctrl-C."""
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     try:

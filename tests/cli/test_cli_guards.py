@@ -99,3 +99,27 @@ def test_bench_quick_is_small(monkeypatch):
     assert main(["bench", "--quick"]) == 130
     assert seen["runs"] == 20 and seen["t_final"] == 1.0 and seen["wall_cap"] == 2.0
     assert seen["memory"] is False
+
+
+def test_interrupted_compare_keeps_the_complete_runs(tmp_path, monkeypatch, capsys):
+    """Ctrl-C after two runs: exit 130, one line, and the two runs are in compare.csv."""
+    import underact.analysis.compare as cmp
+
+    real = cmp.run_scenario
+    calls = {"n": 0}
+
+    def flaky(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cmp, "run_scenario", flaky)
+    out = tmp_path / "cmp"
+    rc = main(["compare", "near-upright", "--plant", "qube-servo-2", "--t-final", "0.5",
+               "--out", str(out)])
+    assert rc == 130
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "Hurwitz" not in ln]
+    assert len(err) == 1 and "2 complete runs" in err[0]  # besides the paper's gain warning
+    lines = (out / "compare.csv").read_text().strip().splitlines()
+    assert len(lines) == 1 + 2

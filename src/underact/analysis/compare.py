@@ -56,18 +56,19 @@ class CompareRun:
 
 def run_compare(scenarios=None, plants=DEFAULT_PLANTS, controllers=None, *,
                 u_max: float | None = None, dt: float = 1e-4, t_final: float | None = None,
-                progress: bool = False) -> list[CompareRun]:
+                progress: bool = False, into: list | None = None) -> list[CompareRun]:
     """Run each controller on each scenario and plant (same nominal knowledge for all).
 
     ``scenarios`` None: each plant's own (``reproduce`` scenarios); otherwise every plant
-    must have them.
+    must have them. ``into`` (optional) receives each run as soon as it is complete, so a
+    caller that is interrupted keeps the runs already done.
     """
     controllers = default_controllers() if controllers is None else list(controllers)
     entries = [plant_entry(p) for p in plants]
     for e in entries:
         for s in scenarios or ():
             e.scenario(s)  # fail early on a bad name
-    runs = []
+    runs = [] if into is None else into
     for e in entries:
         nominal = e.params()
         for sc in scenarios or e.reproduce_scenarios:
