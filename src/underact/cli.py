@@ -458,6 +458,16 @@ def cmd_tune(args) -> int:
     return 0
 
 
+def _uncertainty_args(sp, *, plants: int, when: str) -> None:
+    """--uncertainty and --plants: the uncertainty set of the sampled plants."""
+    sp.add_argument("--uncertainty", type=_number_arg("--uncertainty", float,
+                                                       lambda v: 0 < v < 1, "in (0, 1)"),
+                    default=0.2, help=f"relative spread of every uncertain parameter{when} "
+                                      "(default: %(default)g)")
+    sp.add_argument("--plants", type=_positive_int("--plants"), default=plants,
+                    help=f"number of sampled plants{when} (default: %(default)s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="underact", description="Finite-time adaptive RBFNN control of "
                 "underactuated systems (Ghommam & Chemori 2017), faithful and repaired.")
@@ -542,12 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="score each design over sampled plants (the same draws for all): "
                         "first the Wilson lower bound of the success rate, then the median "
                         "settling time")
-    t.add_argument("--uncertainty", type=_number_arg("--uncertainty", float,
-                                                      lambda v: 0 < v < 1, "in (0, 1)"),
-                   default=0.2, help="relative spread of every uncertain parameter with "
-                                     "--robust (default: %(default)g)")
-    t.add_argument("--plants", type=_positive_int("--plants"), default=100,
-                   help="number of sampled plants with --robust (default: %(default)s)")
+    _uncertainty_args(t, plants=100, when=" with --robust")
     t.add_argument("--a-factor", type=_a_factor_arg, default=None,
                    help="the normal form's a as a multiple of the nominal one: a number, or "
                         "'search' (searched from the worst case over the set; the default "
@@ -570,12 +575,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--controller", action="append", metavar="NAME",
                     help="controller name or .toml design, repeatable (default: tuned, "
                          "backstepping, sliding-mode, lqr)")
-    an.add_argument("--uncertainty", type=_number_arg("--uncertainty", float,
-                                                       lambda v: 0 < v < 1, "in (0, 1)"),
-                    default=0.2, help="relative spread of every uncertain parameter "
-                                      "(default: %(default)g)")
-    an.add_argument("--plants", type=_positive_int("--plants"), default=300,
-                    help="number of sampled plants (default: %(default)s)")
+    _uncertainty_args(an, plants=300, when="")
     an.add_argument("--seed", type=_seed_arg(), default=1, help="seed of the draws (default: "
                     "%(default)s)")
     an.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)

@@ -17,16 +17,6 @@ from underact.errors import ConfigError
 from underact.registry import plant_for
 
 
-@pytest.fixture(scope="module")
-def entry():
-    return ua.plant_entry("qube-servo-2")
-
-
-@pytest.fixture(scope="module")
-def nominal(entry):
-    return entry.params()
-
-
 @pytest.mark.parametrize("model", ["reduced", "rigid"])
 def test_unactuated_row_rotary(model):
     """c theta'' + a phi'' - (g/L) s - (K/(m l L)) s c theta'^2 + (Dp/(m l L)) phi' = 0."""
@@ -52,17 +42,17 @@ def test_unactuated_row_cart_pole():
     assert d == pytest.approx(p.B_p / (p.m * p.l), rel=1e-9)
 
 
-def test_estimator_fields_and_refusals(entry, nominal):
-    d = preset_design("tuned-nominal", entry)
+def test_estimator_fields_and_refusals(qube_entry, qube):
+    d = preset_design("tuned-nominal", qube_entry)
     for bad in ({"a_estimator": -1.0}, {"a_estimator_prior": 0.0},
                 {"a_bounds": (2.0, 1.0)}, {"a_bounds": (0.5,)}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             d.with_(**bad)
-    c = FiniteTimeController(d.with_(a_estimator=50.0, a_factor=1.25), nominal, warn=False)
+    c = FiniteTimeController(d.with_(a_estimator=50.0, a_factor=1.25), qube, warn=False)
     assert c.n_states == d.rbf.n_weights + 17
     # the initial state holds the prior: a_hat(0) = a_factor a_nom
-    assert c.a_hat(c.initial_state()) == pytest.approx(1.25 * nominal.a, rel=1e-12)
-    plain = FiniteTimeController(d, nominal, warn=False)
+    assert c.a_hat(c.initial_state()) == pytest.approx(1.25 * qube.a, rel=1e-12)
+    plain = FiniteTimeController(d, qube, warn=False)
     with pytest.raises(ConfigError, match="does not adapt"):
         plain.a_hat(plain.initial_state())
     chain = ChainParams(n=4)
@@ -72,33 +62,33 @@ def test_estimator_fields_and_refusals(entry, nominal):
 
 @pytest.mark.parametrize("x0, rtol", [([0.0, 0.0, 0.2, 0.0], 2e-3),
                                       ([-np.pi / 4, 0.0, np.pi / 3, 0.0], 1e-4)])
-def test_a_hat_converges_to_each_plants_a(entry, nominal, x0, rtol):
+def test_a_hat_converges_to_each_plants_a(qube_entry, qube, x0, rtol):
     """a_hat after 3 s against each of 12 draws' own a at +-20 %, starting 25 % off
     (a_factor 1.25). Measured: at most 9e-4 off from phi(0) = 0.2 rad (the prior's weight
     still counts there), 2e-5 from the paper's 60 degree start, where the larger motion
     excites every term of the row (the centrifugal and the s q_u' q_a' terms included)."""
-    draws = ua.random_plants(nominal, 12, spread=0.2, seed=3)
-    c = FiniteTimeController(preset_design("tuned-nominal", entry).with_(
-        a_estimator=50.0, a_factor=1.25), nominal, warn=False)
+    draws = ua.random_plants(qube, 12, spread=0.2, seed=3)
+    c = FiniteTimeController(preset_design("tuned-nominal", qube_entry).with_(
+        a_estimator=50.0, a_factor=1.25), qube, warn=False)
     t = ua.simulate(draws, c, np.tile(x0, (12, 1)), t_final=3.0)
-    true = np.array([p.a / nominal.a for p in draws])
+    true = np.array([p.a / qube.a for p in draws])
     est = np.asarray(t["final_a_hat_ratio"])
     assert np.all(t["settled"])
     np.testing.assert_allclose(est, true, rtol=rtol)
     assert np.max(np.abs(true - 1.25)) > 0.1
 
 
-def test_adapting_a_restores_the_finite_time_signature(entry, nominal):
+def test_adapting_a_restores_the_finite_time_signature(qube_entry, qube):
     """On a plant with a_true = 1.12 a_nom: the design tuned on the nominal plant, given the
     fixed a_factor 1.29 (the leak's sign made safe), loses the ever-faster decay below 1e-4
     (its decades grow); adapting a brings it back (every decade shorter than the last)."""
-    true = ua.random_plants(nominal, 2, spread=0.2, seed=1)[1]
-    assert true.a / nominal.a == pytest.approx(1.121, abs=1e-3)
-    base = preset_design("tuned-nominal", entry)
+    true = ua.random_plants(qube, 2, spread=0.2, seed=1)[1]
+    assert true.a / qube.a == pytest.approx(1.121, abs=1e-3)
+    base = preset_design("tuned-nominal", qube_entry)
     levels = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 
     def decades(design):
-        r = run1(true, FiniteTimeController(design, nominal, warn=False), [0, 0, 0.2, 0],
+        r = run1(true, FiniteTimeController(design, qube, warn=False), [0, 0, 0.2, 0],
                  t_final=6.0, save_every=1)
         n = np.linalg.norm(r.x[:, [0, 2]], axis=1)
         env = np.maximum.accumulate(n[::-1])[::-1]
@@ -111,25 +101,25 @@ def test_adapting_a_restores_the_finite_time_signature(entry, nominal):
     assert fixed[-1] > 2.0 * fixed[0], fixed
 
 
-def test_law_uses_z_of_a_hat(entry, nominal):
+def test_law_uses_z_of_a_hat(qube_entry, qube):
     """With a_hat held at 1.1 a_nom in the controller state and the normal form built on
     1.25 a_nom, the compiled law equals the numpy reference law (same gains) evaluated on
     z of eq. (7) computed with a = a_hat, at states up to 70 degrees."""
     from underact.simulation.reference import ReferenceFiniteTime
 
-    base = preset_design("tuned-nominal", entry).with_(a_factor=1.25)
-    adapt = FiniteTimeController(base.with_(a_estimator=50.0), nominal, warn=False)
-    fixed = FiniteTimeController(base, nominal, warn=False)
+    base = preset_design("tuned-nominal", qube_entry).with_(a_factor=1.25)
+    adapt = FiniteTimeController(base.with_(a_estimator=50.0), qube, warn=False)
+    fixed = FiniteTimeController(base, qube, warn=False)
     w = adapt.initial_state()
     o = base.rbf.n_weights
     w[o + 14] = base.a_estimator_prior * (1.1 - 1.0)
-    assert adapt.a_hat(w) == pytest.approx(1.1 * nominal.a, rel=1e-12)
+    assert adapt.a_hat(w) == pytest.approx(1.1 * qube.a, rel=1e-12)
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(-1, 1, 20), rng.uniform(-3, 3, 20),
                          rng.uniform(-1.2, 1.2, 20), rng.uniform(-3, 3, 20)])
     u = adapt.control(0.0, X, w)
     nf = fixed.normal_form.with_a_factor(1.1 / 1.25)
-    assert nf.a == pytest.approx(1.1 * nominal.a)
+    assert nf.a == pytest.approx(1.1 * qube.a)
     ref_u, _ = ReferenceFiniteTime.of(fixed).law(nf.to_normal(X), np.zeros((20, o)))
     np.testing.assert_allclose(u, ref_u, rtol=1e-9, atol=1e-12)
     assert np.max(np.abs(u - fixed.control(0.0, X))) > 1e-3 * np.max(np.abs(u))
