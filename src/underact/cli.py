@@ -252,7 +252,7 @@ def cmd_bench(args) -> int:
     from .bench import format_report, main_json, run_benchmark
 
     if args.quick:
-        args.runs, args.t_final, args.wall_cap, args.no_memory = 20, 1.0, 2.0, True
+        args.runs, args.t_final, args.wall_cap, args.no_memory = 20, 1.0, 1.5, True
     report = run_benchmark(runs=args.runs, t_final=args.t_final, dt=args.dt,
                            wall_cap=args.wall_cap, seed=args.seed, memory=not args.no_memory,
                            log=lambda msg: print(msg, file=sys.stderr))
@@ -604,7 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-memory", action="store_true",
                    help="skip the 10 000-run memory measurement")
     b.add_argument("--quick", action="store_true",
-                   help="a smoke run in well under 20 s once compiled: 20 runs of 1 s, a 2 s cap "
+                   help="a smoke run in under 20 s once compiled: 20 runs of 1 s, a 1.5 s cap "
                         "per alternative, no memory probe (overrides --runs, --t-final, "
                         "--wall-cap, --no-memory)")
     b.add_argument("--json", default=None, metavar="FILE", help="also write the numbers here")

@@ -97,7 +97,7 @@ def test_bench_quick_is_small(monkeypatch):
 
     monkeypatch.setattr("underact.bench.run_benchmark", fake)
     assert main(["bench", "--quick"]) == 130
-    assert seen["runs"] == 20 and seen["t_final"] == 1.0 and seen["wall_cap"] == 2.0
+    assert seen["runs"] == 20 and seen["t_final"] == 1.0 and seen["wall_cap"] == 1.5
     assert seen["memory"] is False
 
 
