@@ -91,6 +91,9 @@ def _mark_events(ax, res: SimulationResult, *, text: bool = True, color="r") -> 
         if text:
             ax.text(t, 0.97, f" settled at {t:.3g} s (|q| < {SETTLE_TOL:g} after)",
                     transform=ax.get_xaxis_transform(), color="g", va="top", fontsize=7)
+    elif text and res.t.size:
+        ax.text(0.99, 0.97, f"not settled in {float(res.t[-1]):.3g} s (bounded residual)",
+                transform=ax.transAxes, color="0.3", va="top", ha="right", fontsize=7)
 
 
 def _finish(fig, axes, title: str, t_end: float, res: SimulationResult | None = None):
