@@ -2,10 +2,10 @@
 
 The closed loop is fixed so that figures stay comparable: qube-servo-2, the ``paper-1``
 initial state, plant parameters random within +-20 % (seeded), the repaired design with a
-fixed (``tuned-nominal``) and the 3^4 = 81-node RBF (86 states), no early exit on settling. Every method runs in the same
-process and the same call; the alternatives run on a wall-time cap and report the
-simulated time they reached. Rates are RK4-equivalent step·runs per second:
-``runs * simulated_time / dt / wall``.
+fixed (``tuned-nominal``) and the 3^4 = 81-node RBF (86 states), no early exit on
+settling. Every method runs in the same process and the same call; the alternatives run on
+a wall-time cap and report the simulated time they reached. Rates are RK4-equivalent
+step·runs per second: ``runs * simulated_time / dt / wall``.
 """
 
 from __future__ import annotations
@@ -31,6 +31,10 @@ __all__ = ["run_benchmark", "MethodResult", "numpy_batch_rk4", "format_report"]
 
 @dataclass
 class MethodResult:
+    """One method's timing: wall time and simulated time (s), the rate in RK4-equivalent
+    step·runs per second, that rate relative to the engine's batch, the number of runs and a
+    note."""
+
     name: str
     wall_s: float
     simulated_s: float
@@ -265,6 +269,8 @@ def _cpu_count() -> int:
 
 
 def format_report(report: dict) -> str:
+    """The report of :func:`run_benchmark` as a text table: one line per method, then the
+    compile time, peak memory and CPU steal."""
     lines = [f"machine: {report['machine']}",
              f"closed loop: qube-servo-2, paper-1 start, +-20% parameters, tuned-nominal design "
              f"(86 states); {report['runs']} runs x {report['t_final']:g} s at dt = "

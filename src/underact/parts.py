@@ -162,6 +162,12 @@ class Plant(Protocol):
 
     ``params`` is a frozen dataclass; ``dynamics`` is the physics written once (the
     same arithmetic is compiled into ``hooks['rhs']``).
+
+    The kernel calls ``hooks['rhs'](t, x, u, fd, p, dx)`` with ``p = packed()`` and x, dx of
+    length ``n_states``. :func:`~underact.simulation.simulate.simulate` also reads
+    ``state_names`` and ``state_units`` (one per state), ``position_indices`` (the
+    configuration coordinates in x, which the standard observers measure), ``input_unit``
+    and ``to_dict()``.
     """
 
     hooks: ClassVar[Hooks]
@@ -173,60 +179,171 @@ class Plant(Protocol):
     params: Any
 
     @property
-    def n_states(self) -> int: ...
-    def packed(self) -> np.ndarray: ...
-    def dynamics(self, t, x, u, fd=0.0) -> np.ndarray: ...
-    def mass_matrix(self, x) -> np.ndarray: ...
-    def bias(self, x) -> np.ndarray: ...
-    def input_matrix(self, x) -> np.ndarray: ...
-    def energy(self, x) -> np.ndarray: ...
-    def normal_form(self) -> NormalForm: ...
-    def to_dict(self) -> dict: ...
+    def n_states(self) -> int:
+        """Number of plant states n: the length of x, of an initial state and of ``dx``."""
+
+    def packed(self) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``rhs`` hook.
+
+        Every run of a batch must give the same length (one row per run); only the plant's
+        own compiled code reads it.
+        """
+
+    def dynamics(self, t, x, u, fd=0.0) -> np.ndarray:
+        """x' = f(t, x, u, F_d) in numpy: the same arithmetic as the compiled ``rhs`` hook.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : array (..., n)
+            States, with any leading batch axes.
+        u, fd : float or array (...)
+            The input (in ``input_unit``) and the disturbance, a generalised force on the
+            unactuated coordinate; both broadcast against the batch axes of x.
+
+        Returns
+        -------
+        ndarray (..., n)
+        """
+
+    def mass_matrix(self, x) -> np.ndarray:
+        """M(q) of ``M(q) q'' + h(q, q') = B u + E F_d`` at states x (..., n): shape (..., k, k),
+        k configuration coordinates."""
+
+    def bias(self, x) -> np.ndarray:
+        """h(q, q') (centrifugal, Coriolis, gravity and damping terms) at states x: (..., k)."""
+
+    def input_matrix(self, x) -> np.ndarray:
+        """B(q), how u enters the k configuration equations, at states x: shape (..., k)."""
+
+    def energy(self, x) -> np.ndarray:
+        """Total energy ``q'^T M q' / 2 + V(q)`` (J for SI parameters) at states x: shape (...)."""
+
+    def normal_form(self) -> NormalForm:
+        """The normal form z = T(x) of eq. (7) built from these parameters.
+
+        A controller calls it on its *nominal* plant; the kernel then evaluates it on the
+        true plant's state.
+        """
+
+    def to_dict(self) -> dict:
+        """JSON-ready configuration with a ``"kind"`` key, saved with every run.
+
+        ``from_dict(d)`` of the class registered for that kind
+        (:func:`~underact.registry.register_kind`) must rebuild the plant from it.
+        """
 
 
 @runtime_checkable
 class NormalForm(Protocol):
-    """The change of coordinates z = T(x) of eq. (7), built from a (nominal) plant."""
+    """The change of coordinates z = T(x) of eq. (7), built from a (nominal) plant.
+
+    ``n`` is the length of z; the kernel calls ``hooks['in_domain'](x, p)`` and then
+    ``hooks['to_normal'](x, p, z)`` (``p = packed()``) before every evaluation of the law.
+    """
 
     hooks: ClassVar[Hooks]
     n: int
 
-    def packed(self) -> np.ndarray: ...
-    def to_normal(self, x) -> np.ndarray: ...
-    def from_normal(self, z) -> np.ndarray: ...
-    def in_domain(self, x) -> np.ndarray: ...
-    def check_domain(self, x, what: str = "x") -> np.ndarray: ...
-    def domain_description(self) -> str: ...
+    def packed(self) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``in_domain`` and ``to_normal`` hooks;
+        the same length for every run of a batch."""
+
+    def to_normal(self, x) -> np.ndarray:
+        """z = T(x) of eq. (7): states (..., n_x) to normal coordinates (..., n).
+
+        Must agree with the compiled ``to_normal`` hook, and raise
+        :class:`~underact.errors.NormalFormError` outside the domain (a controller's Python
+        ``control()`` relies on it).
+        """
+
+    def from_normal(self, z) -> np.ndarray:
+        """x = T^{-1}(z), the inverse of :meth:`to_normal`: (..., n) to (..., n_x)."""
+
+    def in_domain(self, x) -> np.ndarray:
+        """Where T is defined: a boolean array (...) for states x (..., n_x); never raises.
+
+        Must agree with the compiled ``in_domain`` hook, whose first False stops a run
+        (``STATUS_DOMAIN``); ``simulate`` refuses an initial state outside.
+        """
+
+    def check_domain(self, x, what: str = "x") -> np.ndarray:
+        """x as a float64 array, or a NormalFormError naming ``what`` if a state is outside the
+        domain (``simulate`` calls it to explain a refused initial state)."""
+
+    def domain_description(self) -> str:
+        """A short sentence, the ``divergence_reason`` of a run that left the domain."""
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """A controller with its own continuous state w (e.g. the adaptive weights Theta_hat)."""
+    """A controller with its own continuous state w (e.g. the adaptive weights Theta_hat).
+
+    The kernel calls ``hooks['law'](t, x, z, w, p, dw, scratch)`` (``p = packed()``, w and dw
+    of length ``n_states``, ``scratch`` of ``scratch_size()`` entries) for u and w', and
+    ``hooks['check'](w, p)`` after every accepted step. ``simulate`` also calls
+    ``final_metrics(w)`` (extra columns from the final w) and saves
+    ``nominal_plant.to_dict()``; :class:`~underact.controllers.base.ControllerBase` provides
+    both.
+    """
 
     hooks: ClassVar[Hooks]
     name: str
     normal_form: NormalForm
 
     @property
-    def n_states(self) -> int: ...
-    def initial_state(self) -> np.ndarray: ...
-    def packed(self) -> np.ndarray: ...
-    def scratch_size(self) -> int: ...
-    def check_reasons(self) -> dict: ...
-    def to_dict(self) -> dict: ...
+    def n_states(self) -> int:
+        """Size of the controller's state w, integrated with the plant's (0 for a static law);
+        the same for every run of a batch."""
+
+    def initial_state(self) -> np.ndarray:
+        """w(0), shape (n_states,)."""
+
+    def packed(self) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``law`` and ``check`` hooks; the same
+        length for every run of a batch."""
+
+    def scratch_size(self) -> int:
+        """Number of float64 work entries the ``law`` hook gets as ``scratch`` (z comes
+        separately); the same for every run of a batch."""
+
+    def check_reasons(self) -> dict:
+        """``{code: message}`` for the status codes (>= ``STATUS_CONTROLLER`` = 16) that the
+        ``check`` hook may return: the ``divergence_reason`` of a run it stops."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready configuration with a ``"kind"`` key, saved with every run.
+
+        ``from_dict(d, nominal)`` of the class registered for that kind
+        (:func:`~underact.registry.register_kind`) must rebuild the controller from it on the
+        nominal plant.
+        """
 
 
 @runtime_checkable
 class Element(Protocol):
-    """A loop element between the controller's output and the plant's input."""
+    """A loop element between the controller's output and the plant's input.
+
+    Its ``n_continuous`` states c start at 0 and are integrated with the plant (``apply``
+    writes c' into dc); its ``n_discrete`` states d change only in ``sample``, at the step
+    boundaries.
+    """
 
     hooks: ClassVar[Hooks]
     n_continuous: int
     n_discrete: int
 
-    def packed(self, *, dt: float) -> np.ndarray: ...
-    def initial_discrete(self) -> np.ndarray: ...
-    def to_dict(self) -> dict: ...
+    def packed(self, *, dt: float) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``sample`` and ``apply`` hooks, given
+        the integration step ``dt`` (s) (e.g. a hold's period as a number of steps)."""
+
+    def initial_discrete(self) -> np.ndarray:
+        """d(0), shape (n_discrete,) (empty for an element without discrete state)."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready configuration with a ``"kind"`` key, rebuilt by ``from_dict(d)`` of the
+        class registered for that kind."""
 
 
 @runtime_checkable
@@ -235,18 +352,40 @@ class Disturbance(Protocol):
 
     hooks: ClassVar[Hooks]
 
-    def packed(self) -> np.ndarray: ...
-    def __call__(self, t) -> np.ndarray: ...
-    def to_dict(self) -> dict: ...
+    def packed(self) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``force(t, p)`` hook."""
+
+    def __call__(self, t) -> np.ndarray:
+        """F_d(t) in numpy at times t (s): the values of the compiled ``force`` hook."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready configuration with a ``"kind"`` key, rebuilt by ``from_dict(d)`` of the
+        class registered for that kind."""
 
 
 @runtime_checkable
 class Observer(Protocol):
-    """A streaming metric: compiled accumulators with a declared layout."""
+    """A streaming metric: compiled accumulators with a declared layout.
+
+    ``ctx`` is an :class:`~underact.observers.standard.ObserverContext` (the step ``dt`` and
+    the horizon ``t_final`` in s, the plant's state names and position indices). An observer
+    also gives ``to_dict()``, saved with every run.
+    """
 
     hooks: ClassVar[Hooks]
 
-    def n_acc(self, ctx) -> int: ...
-    def packed(self, ctx) -> np.ndarray: ...
-    def initial(self, ctx) -> np.ndarray: ...
-    def columns(self, acc: np.ndarray, run) -> dict: ...
+    def n_acc(self, ctx) -> int:
+        """Number of accumulator entries; must equal ``len(initial(ctx))``."""
+
+    def packed(self, ctx) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of the ``start`` and ``update`` hooks."""
+
+    def initial(self, ctx) -> np.ndarray:
+        """The accumulators before ``start``, shape (n_acc(ctx),)."""
+
+    def columns(self, acc: np.ndarray, run) -> dict:
+        """The row's columns from the final accumulators ``acc`` and how the run ended.
+
+        ``run`` is a :class:`~underact.simulation.simulate.RunInfo`. A quantity the run did
+        not measure is NaN, never 0.
+        """

@@ -52,6 +52,8 @@ class Scenario:
         return nominal.perturbed(**dict(self.perturbation)) if self.perturbation else nominal
 
     def disturbance_amplitude(self, nominal) -> float:
+        """Amplitude of F_d: ``disturbance_abs`` if set, else ``disturbance_rel`` times the
+        nominal parameters' ``disturbance_scale`` (N m for the built-in plants); 0 for none."""
         if self.disturbance_abs is not None:
             return float(self.disturbance_abs)
         return float(self.disturbance_rel * nominal.disturbance_scale) if self.disturbance_rel \
@@ -59,6 +61,7 @@ class Scenario:
 
     @property
     def has_disturbance(self) -> bool:
+        """Whether the scenario has a disturbance (a nonzero relative or absolute amplitude)."""
         return bool(self.disturbance_rel or self.disturbance_abs)
 
 
@@ -93,6 +96,8 @@ class PlantEntry:
     extra: dict = field(default_factory=dict)
 
     def params(self, *, damping: bool = False, **options):
+        """The nominal parameters (``make(damping, **options)``), with viscous damping if
+        ``damping``; an option the plant does not have is a ConfigError."""
         for k in options:
             if k not in self.options:
                 raise ConfigError(f"{k}: plant {self.name!r} has no option {k!r}"
@@ -101,9 +106,11 @@ class PlantEntry:
         return self.make(damping, **options)
 
     def plant(self, *, damping: bool = False, **options):
+        """The nominal plant: ``plant_class`` on :meth:`params`."""
         return self.plant_class(self.params(damping=damping, **options))
 
     def scenario(self, name: str) -> Scenario:
+        """The named scenario; an unknown name is a ConfigError listing the plant's."""
         try:
             return self.scenarios[name]
         except KeyError:
@@ -154,6 +161,8 @@ def register_params_type(params_cls: type, plant_cls: type) -> None:
 
 
 def register_controller(entry: ControllerEntry, *, replace: bool = False) -> ControllerEntry:
+    """Add a named controller; a second entry with the same name is an error unless
+    ``replace``."""
     if entry.name in _CONTROLLERS and not replace and _CONTROLLERS[entry.name] is not entry:
         raise ConfigError(f"controller: {entry.name!r} is registered already")
     _CONTROLLERS[entry.name] = entry
@@ -171,6 +180,8 @@ def register_kind(cls: type) -> type:
 
 
 def kind_class(kind: str, what: str = "part") -> type:
+    """The class registered for ``kind`` (:func:`register_kind`), the built-in parts loaded
+    first; an unknown kind is a ConfigError naming ``what`` and the known kinds."""
     _load_builtins()
     try:
         return _KINDS[kind]
@@ -180,16 +191,19 @@ def kind_class(kind: str, what: str = "part") -> type:
 
 
 def plant_names() -> tuple[str, ...]:
+    """The registered plants' names, in registration order."""
     _load_builtins()
     return tuple(_PLANTS)
 
 
 def controller_names() -> tuple[str, ...]:
+    """The registered controllers' names, in registration order."""
     _load_builtins()
     return tuple(_CONTROLLERS)
 
 
 def plant_entry(name: str) -> PlantEntry:
+    """The registered plant ``name``; an unknown name is a ConfigError listing the known."""
     _load_builtins()
     try:
         return _PLANTS[name]
@@ -199,6 +213,8 @@ def plant_entry(name: str) -> PlantEntry:
 
 
 def controller_entry(name: str) -> ControllerEntry:
+    """The registered controller ``name``; an unknown name is a ConfigError listing the
+    known."""
     _load_builtins()
     try:
         return _CONTROLLERS[name]

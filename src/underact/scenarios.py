@@ -35,6 +35,7 @@ def get_scenario(name: str, plant: str = "qube-servo-2") -> Scenario:
 
 
 def scenario_names(plant: str = "qube-servo-2") -> tuple[str, ...]:
+    """The names of a named plant's scenarios."""
     return tuple(plant_entry(plant).scenarios)
 
 

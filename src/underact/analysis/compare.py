@@ -31,6 +31,9 @@ def default_controllers() -> list[str]:
 
 @dataclass(frozen=True)
 class CompareRun:
+    """One run of the comparison: which plant, scenario and controller, the simulated result,
+    the saturation limit it ran under (None: none) and its Lemma 1 bound."""
+
     plant: str
     scenario: str
     controller: str

@@ -28,6 +28,22 @@ __all__ = ["Lemma1Bound", "lemma1_bound", "decade_times", "lyapunov_along"]
 
 @dataclass(frozen=True, slots=True)
 class Lemma1Bound:
+    """The settling-time bound of Lemma 1 for one run, or why there is none.
+
+    Attributes
+    ----------
+    applicable : bool
+        A finite-time controller with tau < 0 and a run that settled.
+    vacuous : bool
+        V grows somewhere before settling (c <= 0): the lemma gives no bound.
+    bound_s, measured_s : float or None
+        The bound ``V0^(1-alpha) / (c (1-alpha))`` and the measured settling time (s).
+    alpha, c, V0 : float or None
+        The exponent ``2S/(1+S)``, the constant ``min_t (-V'/V^alpha)`` of the run and V at t = 0.
+    reason : str
+        What was computed, or why nothing was.
+    """
+
     applicable: bool  # finite-time controller with tau < 0 and a settled run
     vacuous: bool  # V grows somewhere before settling: no bound
     bound_s: float | None
@@ -38,9 +54,11 @@ class Lemma1Bound:
     reason: str
 
     def to_dict(self) -> dict:
+        """The fields as a plain dict."""
         return asdict(self)
 
     def describe(self) -> str:
+        """One line: the bound with alpha, c, V0 and the measured time, or why there is none."""
         if not self.applicable or self.vacuous:
             return f"Lemma 1 bound: none ({self.reason})"
         return (f"Lemma 1 bound T <= {self.bound_s:.4g} s (alpha = {self.alpha:.4g}, "

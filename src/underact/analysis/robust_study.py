@@ -51,35 +51,43 @@ class ScenarioOutcome:
 
     @property
     def n(self) -> int:
+        """Number of runs (draws)."""
         return int(self.settled.size)
 
     @property
     def n_settled(self) -> int:
+        """Number of runs that settled within the horizon."""
         return int(np.count_nonzero(self.settled))
 
     @property
     def n_diverged(self) -> int:
+        """Number of runs that diverged."""
         return int(np.count_nonzero(self.diverged))
 
     @property
     def n_neither(self) -> int:
+        """Number of runs that neither diverged nor settled (a limit cycle or a slow tail)."""
         return self.n - self.n_settled - self.n_diverged
 
     @property
     def success_rate(self) -> float:
+        """Fraction of the runs that settled."""
         return self.n_settled / self.n
 
     @property
     def wilson(self) -> tuple[float, float]:
+        """(low, high) of the Wilson 95 % interval of the success rate."""
         return wilson_interval(self.n_settled, self.n)
 
     @property
     def median_settling_time_s(self) -> float:
+        """Median settling time (s) of the runs that settled; NaN if none did."""
         t = self.settling_time_s[self.settled]
         return float(np.median(t)) if t.size else math.nan
 
     @property
     def peak_abs_u_not_diverged(self) -> float:
+        """Largest peak |u| over the runs that did not diverge; NaN if all diverged."""
         v = self.peak_abs_u[~self.diverged]
         return float(np.nanmax(v)) if v.size else math.nan
 
@@ -89,6 +97,9 @@ class ScenarioOutcome:
         return float(np.quantile(v, q)) if v.size else math.nan
 
     def to_dict(self) -> dict:
+        """JSON-ready counts, success rate, Wilson interval, median settling time and peak |u|
+        (median, 95th percentile and maximum over the runs that did not diverge; None for a
+        NaN median settling time or maximum)."""
         lo, hi = self.wilson
         med = self.median_settling_time_s
         peak = self.peak_abs_u_not_diverged
@@ -103,6 +114,10 @@ class ScenarioOutcome:
 
 @dataclass(frozen=True)
 class ControllerStudy:
+    """One controller in a :class:`RobustStudy`: its design, the linear analog report on the
+    draws (a ``LinearAnalogReport``), the outcome from each scenario (``ScenarioOutcome``) and
+    the divergence prediction on the first scenario (a ``DivergencePrediction``)."""
+
     controller: str
     description: dict
     report: object  # LinearAnalogReport
@@ -110,6 +125,8 @@ class ControllerStudy:
     prediction: object  # DivergencePrediction on the first scenario
 
     def to_dict(self) -> dict:
+        """JSON-ready summary; the report's per-plant rows are left out (see
+        :meth:`RobustStudy.rows`)."""
         rep = self.report.to_dict()
         rep.pop("plants")  # per-plant rows go to the CSV
         return {"controller": self.controller, "design": self.description,
@@ -119,6 +136,10 @@ class ControllerStudy:
 
 @dataclass(frozen=True)
 class RobustStudy:
+    """The result of :func:`robust_study`: the uncertainty set (``spread``, ``n_plants`` draws
+    from ``seed``), the scenarios, horizon ``t_final`` and step ``dt`` (s), the range of
+    ``a_true/a_nom`` over the box, and one :class:`ControllerStudy` per controller."""
+
     plant: str
     spread: float
     n_plants: int
@@ -131,6 +152,7 @@ class RobustStudy:
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """JSON-ready summary of the study: the uncertainty set and each controller's."""
         return {"plant": self.plant, "uncertainty": {
                     "spread": self.spread, "n_plants": self.n_plants, "seed": self.seed,
                     "distribution": "uniform factor per uncertain parameter, independent"},
@@ -157,6 +179,9 @@ class RobustStudy:
         return out
 
     def describe(self) -> str:
+        """A text table for a person: per controller its analog verdicts, worst vertex and
+        breaking direction, and per scenario the outcomes; then how well "analog unstable"
+        predicted "diverged" from the first scenario."""
         lines = [f"{self.plant}: {self.n_plants} plants, every uncertain parameter uniform in "
                  f"+-{100 * self.spread:g} % (seed {self.seed}); a_true/a_nom over the box "
                  f"{self.a_ratio_box[0]:.3f} .. {self.a_ratio_box[1]:.3f}"]

@@ -303,47 +303,58 @@ class LinearAnalogReport:
     # --- derived ---------------------------------------------------------------------------
     @property
     def hurwitz(self) -> np.ndarray:
+        """Boolean per sampled plant: its linearised loop is Hurwitz (abscissa < 0)."""
         return self.abscissa < 0.0
 
     @property
     def n_plants(self) -> int:
+        """Number of sampled plants."""
         return int(self.abscissa.size)
 
     @property
     def n_unstable(self) -> int:
+        """Number of sampled plants whose linearised loop is not Hurwitz."""
         return int(np.count_nonzero(~self.hurwitz))
 
     @property
     def fraction_unstable(self) -> float:
+        """Fraction of the sampled plants that are not Hurwitz (NaN without plants)."""
         return self.n_unstable / self.n_plants if self.n_plants else math.nan
 
     @property
     def worst_index(self) -> int:
+        """Index of the sampled plant with the largest spectral abscissa."""
         return int(np.argmax(self.abscissa))
 
     @property
     def worst_abscissa(self) -> float:
+        """Spectral abscissa (1/s) of the worst sampled plant."""
         return float(self.abscissa[self.worst_index])
 
     @property
     def worst_factors(self) -> dict:
+        """The worst sampled plant's factors (field / nominal field), by field."""
         return dict(zip(self.fields, self.factors[self.worst_index].tolist(), strict=True))
 
     @property
     def nominal_abscissa(self) -> float:
+        """Spectral abscissa (1/s) of the linearised loop on the nominal plant."""
         return float(np.max(self.nominal_eigenvalues.real))
 
     @property
     def worst_vertex_index(self) -> int:
+        """Index of the box vertex with the largest spectral abscissa."""
         return int(np.argmax(self.vertex_abscissa))
 
     @property
     def worst_vertex(self) -> dict:
+        """The worst vertex's factors (each ``1 +- spread``), by field."""
         return dict(zip(self.fields, self.vertex_factors[self.worst_vertex_index].tolist(),
                         strict=True))
 
     @property
     def worst_vertex_abscissa(self) -> float:
+        """Spectral abscissa (1/s) at the worst vertex of the box."""
         return float(self.vertex_abscissa[self.worst_vertex_index])
 
     @property
@@ -360,6 +371,7 @@ class LinearAnalogReport:
 
     @property
     def n_unstable_vertices(self) -> int:
+        """Number of box vertices whose linearised loop is not Hurwitz (abscissa >= 0)."""
         return int(np.count_nonzero(self.vertex_abscissa >= 0.0))
 
     def to_dict(self) -> dict:
@@ -566,33 +578,42 @@ class DivergencePrediction:
     COLS = ("diverged", "settled", "neither")
 
     def count(self, predicted: str, measured: str) -> int:
+        """Number of runs with verdict ``predicted`` (``"unstable"`` or ``"stable"``) and
+        outcome ``measured`` (``"diverged"``, ``"settled"`` or ``"neither"``)."""
         return int(self.counts[self.ROWS.index(predicted), self.COLS.index(measured)])
 
     @property
     def n_diverged(self) -> int:
+        """Number of runs that diverged."""
         return int(self.counts[:, 0].sum())
 
     @property
     def n_settled(self) -> int:
+        """Number of runs that settled."""
         return int(self.counts[:, 1].sum())
 
     @property
     def sensitivity(self) -> float:
+        """Fraction of the diverged runs whose analog is unstable (NaN if none diverged)."""
         d = self.n_diverged
         return self.count("unstable", "diverged") / d if d else math.nan
 
     @property
     def specificity(self) -> float:
+        """Fraction of the settled runs whose analog is stable (NaN if none settled)."""
         s = self.n_settled
         return self.count("stable", "settled") / s if s else math.nan
 
     @property
     def accuracy(self) -> float:
+        """Fraction of the runs that diverged or settled whose verdict was right (NaN if
+        there are none)."""
         t = self.n_diverged + self.n_settled
         right = self.count("unstable", "diverged") + self.count("stable", "settled")
         return right / t if t else math.nan
 
     def to_dict(self) -> dict:
+        """JSON-ready counts with their row and column labels, the rates and the mismatches."""
         return {"rows": list(self.ROWS), "cols": list(self.COLS),
                 "counts": self.counts.astype(int).tolist(), "threshold": self.threshold,
                 "sensitivity": self.sensitivity, "specificity": self.specificity,
@@ -600,6 +621,7 @@ class DivergencePrediction:
                 "mismatch_abscissa": list(self.mismatch_abscissa)}
 
     def describe(self) -> str:
+        """The confusion matrix as text, with sensitivity, specificity and accuracy."""
         head = f"{'':>10}" + "".join(f"{c:>10}" for c in self.COLS)
         rows = [f"{r:>10}" + "".join(f"{int(v):>10}" for v in self.counts[i])
                 for i, r in enumerate(self.ROWS)]

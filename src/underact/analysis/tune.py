@@ -54,6 +54,7 @@ class RobustSet:
             raise ConfigError(f"plants: must be an integer >= 1, got {self.n_plants!r}")
 
     def to_dict(self) -> dict:
+        """The set as plain values, with a description of the distribution."""
         return {"spread": self.spread, "n_plants": self.n_plants, "seed": self.seed,
                 "distribution": "uniform factor per uncertain parameter"}
 
@@ -78,6 +79,27 @@ def poles_from_bandwidth(lam: float, spread: float, n: int) -> np.ndarray:
 def design_from_params(lam: float, spread: float, gamma: float, base: FiniteTimeDesign,
                        name: str = "tuned-search", a_factor: float | None = None
                        ) -> FiniteTimeDesign:
+    """``base`` with the gains placing the linear analog's poles at ``-lam spread^k``.
+
+    Parameters
+    ----------
+    lam : float
+        Slowest pole magnitude (1/s).
+    spread : float
+        Ratio of successive pole magnitudes (>= 1; 1 is a repeated pole).
+    gamma : float
+        The adaptive gain Gamma of eq. (55).
+    base : FiniteTimeDesign
+        Every other field comes from it.
+    name : str
+        The new design's name.
+    a_factor : float, optional
+        Replaces ``base.a_factor`` when given.
+
+    Returns
+    -------
+    FiniteTimeDesign
+    """
     beta = tuple(gains_from_poles(poles_from_bandwidth(lam, spread, base.n)))
     d = base.with_(beta=beta, gamma=float(gamma), name=name)
     return d if a_factor is None else d.with_(a_factor=float(a_factor))
@@ -95,6 +117,11 @@ def preset_start(plant: str) -> tuple[float, float, float]:
 
 @dataclass
 class TuneResult:
+    """The outcome of :func:`tune`: the best design seen and its score, the start's score,
+    their parameters (lambda, spread, Gamma, a_factor), the number of evaluations, every
+    evaluation's record (``history``) and whether the best design is feasible (every run
+    settled, peak |u| within ``u_max``)."""
+
     design: FiniteTimeDesign
     score: float
     start_score: float

@@ -50,12 +50,15 @@ class ControllerBase:
     # --- state ------------------------------------------------------------------------------
     @property
     def n_states(self) -> int:
+        """Number of controller states (0: a static law)."""
         return 0
 
     def initial_state(self) -> np.ndarray:
+        """w(0): zeros, shape (n_states,)."""
         return np.zeros(self.n_states)
 
     def scratch_size(self) -> int:
+        """Work space of the ``law`` hook, in float64 entries (none by default)."""
         return 0
 
     def check_reasons(self) -> dict:
@@ -67,6 +70,7 @@ class ControllerBase:
         return {}
 
     def to_dict(self) -> dict:
+        """The configuration saved with a run: ``kind`` and ``name``."""
         return {"kind": self.kind, "name": self.name}
 
     # --- evaluation through the compiled law -------------------------------------------------

@@ -64,6 +64,10 @@ def save_design(path, design: FiniteTimeDesign, *, meta: dict | None = None) -> 
 
 
 def load_design(path) -> dict:
+    """The ``[controller]`` table of a TOML design file, as a dict.
+
+    A file that cannot be read or parsed, or has no ``[controller]`` table, is a ConfigError.
+    """
     p = Path(path)
     try:
         doc = tomllib.loads(p.read_text())

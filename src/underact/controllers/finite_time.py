@@ -104,6 +104,7 @@ class FiniteTimeDesign:
 
     @property
     def n(self) -> int:
+        """Chain length n: the number of gains beta."""
         return len(self.beta)
 
     @property
@@ -117,9 +118,12 @@ class FiniteTimeDesign:
         return float(self.exponents[1])
 
     def with_(self, **changes) -> FiniteTimeDesign:
+        """A copy with the given fields changed (checked again, like a new design)."""
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
+        """Every field as plain values (the RBF network's included): what :meth:`from_dict`
+        reads."""
         return {
             "name": self.name, "beta": list(self.beta), "gamma": self.gamma,
             "tau": self.tau, "chain_scaling": self.chain_scaling,
@@ -220,6 +224,7 @@ class FiniteTimeGains:
 
     @property
     def n(self) -> int:
+        """Chain length n of the design."""
         return self.design.n
 
 
@@ -448,10 +453,13 @@ class FiniteTimeController(ControllerBase):
 
     @property
     def adapts_a(self) -> bool:
+        """Whether the design adapts a, the normal form's constant (``a_estimator > 0``)."""
         return self.design.a_estimator > 0
 
     @property
     def n_states(self) -> int:
+        """Number of controller states: the M + 1 weights Theta_hat (eq. 55) and, when a is
+        adapted, the estimator's 17 states."""
         return self.design.rbf.n_weights + (N_ESTIMATOR if self.adapts_a else 0)
 
     def _scratch_base(self) -> int:
@@ -460,9 +468,13 @@ class FiniteTimeController(ControllerBase):
                                                  len(rbf.levels) if rbf.is_grid else 0)
 
     def scratch_size(self) -> int:
+        """Work space of the law: the M + 1 features of eq. (13), the factored Gaussians of
+        grid centres, and the n normal coordinates (corrected by a_hat when a is adapted)."""
         return self._scratch_base() + self.design.n  # + the (corrected) z
 
     def initial_state(self) -> np.ndarray:
+        """Theta_hat(0) = 0; when a is adapted, the estimator's filters at 0, R(0) = prior I
+        and b(0) set so that a_hat starts at ``a_factor`` times the nominal a."""
         w = np.zeros(self.n_states)
         if self.adapts_a:
             o = self.design.rbf.n_weights
@@ -504,9 +516,12 @@ class FiniteTimeController(ControllerBase):
                 "a_lo": lo * a0, "a_hi": hi * a0}
 
     def check_reasons(self) -> dict:
+        """The ``check`` hook's one code: |Theta_hat| beyond ``theta_hat_max``."""
         return {STATUS_THETA_OVERFLOW: "Theta_hat overflow"}
 
     def final_metrics(self, w) -> dict:
+        """``final_theta_hat_norm`` (|Theta_hat| in the final state w) and, when a is
+        adapted, ``final_a_hat_ratio`` (a_hat over the nominal a)."""
         m = self.design.rbf.n_weights
         out = {"final_theta_hat_norm": float(np.linalg.norm(np.asarray(w)[:m]))}
         if self.adapts_a:
@@ -514,6 +529,10 @@ class FiniteTimeController(ControllerBase):
         return out
 
     def packed(self) -> np.ndarray:
+        """The law's parameters: a header of scalars (sign(phi_n), the gains of eq. (51), 2S
+        and the other constants of eq. (55), the RBF's sizes and 1/sigma^2, the estimator's
+        constants), then the chain scaling, 1/q_1..1/q_n and q_{n+1}, beta_{k-1}^{1/q_k}
+        (eq. 14), 1/input_scale and the RBF's levels or centres."""
         d, g, rbf = self.design, self.gains, self.design.rbf
         head = {"sign": g.phi_n_sign, "beta_n_gain": g.beta[-1] * g.g_beta,
                 "g_theta": g.g_theta, "two_s": 2.0 * d.S,
@@ -534,8 +553,11 @@ class FiniteTimeController(ControllerBase):
                                             rbf.levels if rbf.is_grid else (), centers))
 
     def to_dict(self) -> dict:
+        """The design's :meth:`FiniteTimeDesign.to_dict` with ``"kind": "finite-time"``."""
         return {"kind": self.kind, **self.design.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict, nominal) -> FiniteTimeController:
+        """The controller of a design dict (:meth:`to_dict`, a design file's table) on the
+        nominal plant ``nominal``, without the Hurwitz warning."""
         return cls(FiniteTimeDesign.from_dict(d), nominal, warn=False)

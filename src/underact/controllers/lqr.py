@@ -69,9 +69,12 @@ class LQRController(ControllerBase):
         self.K = np.asarray(K, float).reshape(n)
 
     def packed(self) -> np.ndarray:
+        """The gain K, shape (n,): the law is u = -K x."""
         return self.K.copy()
 
     def to_dict(self) -> dict:
+        """``kind``, ``name``, the gain K and the weights Q and R (:meth:`from_dict`
+        recomputes K from Q and R)."""
         return {"kind": self.kind, "name": self.name, "K": self.K.tolist(),
                 "Q": self.Q.tolist(), "R": self.R.tolist()}
 

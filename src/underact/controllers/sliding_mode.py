@@ -107,16 +107,22 @@ class SlidingModeController(ControllerBase):
         self.c = design.coefficients()
 
     def surface(self, x) -> np.ndarray:
+        """s = c_0 w_1 + ... + c_{n-2} w_{n-1} + w_n at plant states x (..., n_x), shape (...);
+        w = scale * z with z of the nominal normal form (eq. 7)."""
         w = self.normal_form.to_normal(x) * self.scale
         return np.einsum("...i,i->...", w[..., :-1], self.c) + w[..., -1]
 
     def packed(self) -> np.ndarray:
+        """The law's parameters: sign(phi_n), the gain 1/(a_1...a_{n-1} phi_min), k, eta,
+        Phi and n, then the chain scaling (n) and the surface coefficients (n - 1)."""
         d = self.design
         return pack_values(_H, {"sign": self.phi_n_sign, "gain": self.gain, "k": d.k,
                                 "eta": d.eta, "phi": d.phi, "n": self.normal_form.n},
                            extra=(self.scale, self.c))
 
     def to_dict(self) -> dict:
+        """The design (complex surface poles as strings) and phi_min: what :meth:`from_dict`
+        reads."""
         d = self.design
         return {"kind": self.kind, "name": d.name,
                 "surface_poles": [complex(p).real if complex(p).imag == 0 else str(p)

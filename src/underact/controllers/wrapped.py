@@ -23,9 +23,12 @@ class Wrapped:
 
     @property
     def name(self) -> str:
+        """The innermost controller's name."""
         return unwrap(self)[0].name
 
     def to_dict(self) -> dict:
+        """The innermost controller's ``to_dict()`` with ``"elements"``: each element's, in
+        signal order."""
         base, elements = unwrap(self)
         return {**base.to_dict(), "elements": [e.to_dict() for e in elements]}
 

@@ -35,14 +35,18 @@ class SineDisturbance:
         check_real("disturbance ", "omega", self.omega)
 
     def packed(self) -> np.ndarray:
+        """[amplitude, omega (rad/s)] for the ``force`` hook."""
         return np.array([float(self.amplitude), float(self.omega)])
 
     def __call__(self, t):
+        """F_d at times t (s)."""
         return self.amplitude * np.sin(self.omega * np.asarray(t, dtype=float))
 
     def to_dict(self) -> dict:
+        """``kind``, ``amplitude`` and ``omega``: what :meth:`from_dict` reads."""
         return {"kind": self.kind, "amplitude": float(self.amplitude), "omega": float(self.omega)}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None) -> SineDisturbance:
+        """The disturbance of :meth:`to_dict` (``nominal`` is not used)."""
         return cls(amplitude=d["amplitude"], omega=d["omega"])

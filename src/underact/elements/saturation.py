@@ -47,14 +47,18 @@ class Saturation:
                                                      lo_open=True))
 
     def packed(self, *, dt: float) -> np.ndarray:
+        """[u_max] for the ``apply`` hook (``dt`` is not used)."""
         return np.array([self.u_max])
 
     def initial_discrete(self) -> np.ndarray:
+        """No discrete state: an empty array."""
         return np.zeros(0)
 
     def to_dict(self) -> dict:
+        """``kind`` and ``u_max``: what :meth:`from_dict` reads."""
         return {"kind": self.kind, "u_max": self.u_max}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None) -> Saturation:
+        """The saturation of :meth:`to_dict` (``nominal`` is not used)."""
         return cls(u_max=d["u_max"])

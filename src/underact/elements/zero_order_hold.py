@@ -47,6 +47,8 @@ class ZeroOrderHold:
                                                       lo=0.0, lo_open=True))
 
     def steps_per_sample(self, dt: float) -> int:
+        """The period in integration steps of ``dt`` (s); a ConfigError unless the period is
+        a whole number (>= 1) of steps."""
         m = round(self.period / dt)
         if m < 1 or not math.isclose(m * dt, self.period, rel_tol=1e-9):
             raise ConfigError(f"zero-order-hold period: must be a whole number of steps dt = "
@@ -54,14 +56,18 @@ class ZeroOrderHold:
         return int(m)
 
     def packed(self, *, dt: float) -> np.ndarray:
+        """[steps per sample period] at the integration step ``dt`` (s)."""
         return np.array([float(self.steps_per_sample(dt))])
 
     def initial_discrete(self) -> np.ndarray:
+        """The held value, [0]; the first sample, at t = 0, replaces it."""
         return np.zeros(1)
 
     def to_dict(self) -> dict:
+        """``kind`` and ``period`` (s): what :meth:`from_dict` reads."""
         return {"kind": self.kind, "period": self.period}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None) -> ZeroOrderHold:
+        """The hold of :meth:`to_dict` (``nominal`` is not used)."""
         return cls(period=d["period"])

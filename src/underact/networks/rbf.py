@@ -82,6 +82,7 @@ class RBFNetwork:
 
     @property
     def n_inputs(self) -> int:
+        """n, the number of inputs (the length of ``input_scale``)."""
         return len(self.input_scale)
 
     @property
@@ -95,6 +96,7 @@ class RBFNetwork:
         return self.n_nodes + 1
 
     def centers_array(self) -> np.ndarray:
+        """The centres as a float64 array, shape (M, n), in scaled coordinates."""
         return np.asarray(self.centers, dtype=np.float64).reshape(self.n_nodes, self.n_inputs)
 
     def features(self, z) -> np.ndarray:
@@ -106,6 +108,8 @@ class RBFNetwork:
         return np.concatenate([phi, np.ones(z.shape[:-1] + (1,))], axis=-1)
 
     def to_dict(self) -> dict:
+        """``centers``, ``sigma``, ``input_scale`` and ``levels`` (None unless a grid) as
+        lists."""
         return {"centers": [list(c) for c in self.centers], "sigma": self.sigma,
                 "input_scale": list(self.input_scale),
                 "levels": None if self.levels is None else list(self.levels)}

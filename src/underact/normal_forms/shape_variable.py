@@ -95,13 +95,16 @@ class ShapeVariableNormalForm:
         return replace(self, a=self.a * float(factor))
 
     def packed(self) -> np.ndarray:
+        """[a, index of q_a, index of q_u] for the compiled hooks."""
         return np.array([self.a, self.actuated, self.unactuated], dtype=np.float64)
 
     def to_dict(self) -> dict:
+        """``kind`` (``"shape-variable"``), ``a``, the two indices and the angle's name."""
         return {"kind": "shape-variable", "a": self.a, "actuated": self.actuated,
                 "unactuated": self.unactuated, "angle_name": self.angle_name}
 
     def domain_description(self) -> str:
+        """The divergence reason of a run that left the domain: |q_u| reached pi/2."""
         return (f"|{self.angle_name}| reached pi/2 (pendulum past horizontal; normal form "
                 f"undefined)")
 
@@ -125,6 +128,7 @@ class ShapeVariableNormalForm:
         return x
 
     def in_domain(self, x) -> np.ndarray:
+        """|q_u| < pi/2 at states x (..., 4): a boolean array (...); never raises."""
         x = np.asarray(x, dtype=np.float64)
         return np.abs(x[..., self.unactuated]) < DOMAIN_LIMIT
 

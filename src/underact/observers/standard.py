@@ -51,16 +51,20 @@ class ObserverBase:
     kind = "observer"
 
     def n_acc(self, ctx) -> int:
+        """Number of accumulators: ``len(initial(ctx))``."""
         return len(self.initial(ctx))
 
     def packed(self, ctx) -> np.ndarray:
+        """No parameters: an empty array."""
         return np.zeros(0)
 
     def to_dict(self) -> dict:
+        """``kind`` and every dataclass field: what :meth:`from_dict` reads."""
         return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)}}
 
     @classmethod
     def from_dict(cls, d, nominal=None):
+        """The observer of :meth:`to_dict` (``nominal`` is not used)."""
         return cls(**{k: v for k, v in d.items() if k != "kind"})
 
 
@@ -105,14 +109,19 @@ class Settling(ObserverBase):
         check_real("", "settle_hold", self.hold, lo=0.0)
 
     def packed(self, ctx) -> np.ndarray:
+        """[tol, hold (s), stop early (1 or 0), number of positions, their indices in X]."""
         idx = ctx.position_indices
         return np.array([self.tol, self.hold, 1.0 if self.stop_early else 0.0, len(idx), *idx],
                         dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
+        """[time of the last step with a position outside the band], -1 while there is none."""
         return np.array([-1.0])
 
     def columns(self, acc, run) -> dict:
+        """``settled`` (not diverged, and inside the band for at least ``hold`` s up to the
+        end of the run) and ``settling_time_s`` (one step after the last exceedance, 0 if there
+        was none; NaN unless settled)."""
         last = acc[0]
         settling_time = 0.0 if last < 0 else last + run.dt
         horizon = run.t_reached if run.stopped_early else run.t_end
@@ -145,9 +154,11 @@ class PeakAbsInput(ObserverBase):
     kind = "peak-abs-u"
 
     def initial(self, ctx) -> np.ndarray:
+        """[max |u| so far]."""
         return np.zeros(1)
 
     def columns(self, acc, run) -> dict:
+        """``peak_abs_u``, in the plant's input unit."""
         return {"peak_abs_u": float(acc[0])}
 
 
@@ -175,9 +186,11 @@ class ControlEnergy(ObserverBase):
     kind = "control-energy"
 
     def initial(self, ctx) -> np.ndarray:
+        """[integral of u^2 so far, u at the last step]."""
         return np.zeros(2)
 
     def columns(self, acc, run) -> dict:
+        """``control_energy`` (input unit squared times s); NaN for a diverged run."""
         return {"control_energy": NAN if run.diverged else float(acc[0])}
 
 
@@ -206,13 +219,16 @@ class ISE(ObserverBase):
     kind = "ise"
 
     def packed(self, ctx) -> np.ndarray:
+        """[number of positions, their indices in X]."""
         idx = ctx.position_indices
         return np.array([len(idx), *idx], dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
+        """One integral per position, from 0."""
         return np.zeros(len(ctx.position_indices))
 
     def columns(self, acc, run) -> dict:
+        """``ise_<state>`` per position (its unit squared times s); NaN for a diverged run."""
         names = [run.state_names[i] for i in run.position_indices]
         return {f"ise_{n}": NAN if run.diverged else float(a)
                 for n, a in zip(names, acc, strict=True)}
@@ -249,13 +265,16 @@ class Residual(ObserverBase):
         check_real("", "residual_window", self.window, lo=0.0)
 
     def packed(self, ctx) -> np.ndarray:
+        """[start of the window t_final - window (s), number of positions, their indices]."""
         idx = ctx.position_indices
         return np.array([ctx.t_final - self.window, len(idx), *idx], dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
+        """One running max |q| per position, from 0."""
         return np.zeros(len(ctx.position_indices))
 
     def columns(self, acc, run) -> dict:
+        """``residual_<state>`` per position; NaN for a run that diverged or stopped early."""
         names = [run.state_names[i] for i in run.position_indices]
         bad = run.diverged or run.stopped_early
         return {f"residual_{n}": NAN if bad else float(a) for n, a in zip(names, acc, strict=True)}
@@ -285,9 +304,11 @@ class SaturatedFraction(ObserverBase):
     kind = "saturated-fraction"
 
     def initial(self, ctx) -> np.ndarray:
+        """[time (s) with an element limiting so far, the flag at the last step]."""
         return np.zeros(2)
 
     def columns(self, acc, run) -> dict:
+        """``saturated_fraction``: that time over ``t_reached`` (0 when t_reached = 0)."""
         return {"saturated_fraction": float(acc[0]) / run.t_reached if run.t_reached > 0
                 else 0.0}
 

@@ -39,16 +39,21 @@ class ManipulatorPlant:
 
     @property
     def n_states(self) -> int:
+        """Number of plant states: 4, ``[q_a, q_a', q_u, q_u']``."""
         return 4
 
     def packed(self) -> np.ndarray:
+        """The parameters' packed vector for the ``rhs`` hook (``params.as_array()``)."""
         return self.params.as_array()
 
     def to_dict(self) -> dict:
+        """``kind`` and every parameter field: what :meth:`from_dict` reads."""
         return {"kind": self.kind, **self.params.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None):
+        """The plant of :meth:`to_dict` (``nominal`` is not used); a missing or unknown field
+        is a ConfigError."""
         d = {k: v for k, v in d.items() if k != "kind"}
         try:
             return cls(cls.params_class(**d))
@@ -56,6 +61,8 @@ class ManipulatorPlant:
             raise ConfigError(f"plant: {exc}") from None
 
     def perturbed(self, **factors: float):
+        """A plant of the same type with parameter fields multiplied by ``factors``
+        (e.g. ``m=1.25``)."""
         return type(self)(self.params.perturbed(**factors))
 
     def normal_form(self):

@@ -120,6 +120,7 @@ class CartPoleParams:
         return pack(self, PACKED._fields)
 
     def to_dict(self) -> dict:
+        """Every field by name, as :class:`CartPoleParams` takes them."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

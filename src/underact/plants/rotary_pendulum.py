@@ -129,6 +129,7 @@ class RotaryPendulumParams:
         return pack(self, PACKED._fields)
 
     def to_dict(self) -> dict:
+        """Every field by name, as :class:`RotaryPendulumParams` takes them."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

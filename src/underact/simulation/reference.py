@@ -59,6 +59,8 @@ class ReferenceFiniteTime:
 
     @classmethod
     def of(cls, ctrl: FiniteTimeController) -> ReferenceFiniteTime:
+        """The reference of a built controller: its design, chain scaling, sign(phi_n) and
+        gains, and the estimator's constants when it adapts a."""
         g = ctrl.gains
         est = None
         if ctrl.adapts_a:
@@ -105,6 +107,9 @@ class ReferenceFiniteTime:
         return e
 
     def law(self, z, w):
+        """(u, w') of eq. (51) and (55) at normal coordinates z (..., n) and controller states
+        w (..., m); for a design that adapts a, on z corrected by a_hat, with the estimator's
+        derivatives after Theta_hat'."""
         d = self.design
         dE = None
         if self.estimator is not None:  # adapting a: the law runs on z of a_hat

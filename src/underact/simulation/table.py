@@ -39,6 +39,7 @@ class Metrics(dict):
     __hash__ = None
 
     def to_dict(self) -> dict:
+        """The metrics as a plain dict."""
         return dict(self)
 
 
@@ -87,6 +88,8 @@ class SimulationResult:
         return np.linalg.norm(self.theta_hat[:, :self.n_weights], axis=-1)
 
     def summary(self) -> dict:
+        """The headline metrics: settling, peak |u|, control energy, final |Theta_hat|,
+        divergence, dt and t_final (None where not measured)."""
         keys = ("settled", "settling_time_s", "peak_abs_u", "control_energy",
                 "final_theta_hat_norm", "diverged", "divergence_time_s", "divergence_reason",
                 "dt", "t_final")
@@ -162,6 +165,7 @@ class RunTable:
 
     @property
     def columns(self) -> list[str]:
+        """The column names (none for an empty table)."""
         return list(self._rows[0]) if self._rows else []
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -175,6 +179,7 @@ class RunTable:
         return np.array(vals, dtype=object)
 
     def row(self, i: int) -> dict:
+        """Row i as a dict (a copy; NaN where not measured)."""
         return dict(self._rows[i])
 
     def records(self) -> list[dict]:
@@ -194,6 +199,7 @@ class RunTable:
 
     @property
     def has_trajectories(self) -> bool:
+        """Whether the table holds the runs' trajectories (what :meth:`run` reads)."""
         return self._traj is not None
 
     def run(self, i: int) -> SimulationResult:
