@@ -390,6 +390,55 @@ def _warn_unstable_gains(names, plant: str) -> None:
                   file=sys.stderr)
 
 
+def cmd_montecarlo(args) -> int:
+    import itertools
+
+    from .analysis.montecarlo import (
+        MonteCarloSpec,
+        paired_comparison,
+        plot_study,
+        read_runs,
+        run_montecarlo,
+        summarize,
+    )
+    from .jsonsafe import dumps
+
+    spec = MonteCarloSpec(plant=args.plant, scenario=args.scenario,
+                          controllers=tuple(args.controller or ["tuned", "lqr"]),
+                          runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
+                          distribution=args.distribution, t_final=args.t_final, dt=args.dt,
+                          chunk=args.chunk)
+    _warn_unstable_gains(spec.controllers, args.plant)
+    log = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
+    t0 = time.perf_counter()
+    run_montecarlo(spec, args.out, progress=log)
+    wall = time.perf_counter() - t0
+    df = read_runs(args.out)
+    summary = summarize(df, order=spec.controllers)
+    pairs = [paired_comparison(df, a, b, lv) for lv in spec.levels
+             for a, b in itertools.combinations(spec.controllers, 2)]
+    out = Path(args.out)
+    (out / "summary.json").write_text(dumps({"version": __version__, "spec": spec.to_dict(),
+                                             "summary": summary, "paired": pairs,
+                                             "wall_s": wall}, indent=2))
+    plot_study(df, summary, out / "montecarlo.png",
+               input_unit=plant_entry(args.plant).plant_class.input_unit)
+    rows = [[f"±{100 * s['level']:g} %", s["controller"],
+             f"{s['settled']}/{s['runs']} ({100 * s['wilson_low']:.1f}-"
+             f"{100 * s['wilson_high']:.1f} %)", str(s["diverged"]), str(s["neither"]),
+             _fmt(s["settling_time_s"]["median"]), _fmt(s["peak_abs_u"]["median"], ".3g"),
+             _fmt(s["peak_abs_u"]["p95"], ".3g")] for s in summary]
+    print(_align(["uncertainty", "controller", "settled (95 % CI)", "diverged", "neither",
+                  "median t_s (s)", "peak |u| median", "p95"], rows))
+    for p in pairs:
+        verdict = "significant" if p["significant"] else "not significant"
+        print(f"±{100 * p['level']:g} %: {p['a']} vs {p['b']}: {p['a_only']} runs only "
+              f"{p['a']} settled, {p['b_only']} only {p['b']}; McNemar p = "
+              f"{p['p_value']:.3g} ({verdict} at 5 %)")
+    print(f"wrote {out}/runs/ (Parquet), summary.json, montecarlo.png ({wall:.1f} s)")
+    return 0
+
+
 def _a_factor_arg(text: str):
     if text == "search":
         return text
@@ -585,6 +634,32 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default: %(default)s)")
     an.add_argument("--no-progress", action="store_true")
     an.set_defaults(func=cmd_analyze)
+
+    mc = sub.add_parser("montecarlo", help="Monte Carlo over sampled plants: success with "
+                        "its Wilson interval, quantiles, paired comparison; a resumable "
+                        "Parquet store")
+    mc.add_argument("scenario", metavar="SCENARIO", help="the scenario to start from")
+    mc.add_argument("--plant", default="qube-servo-2", choices=plant_names())
+    mc.add_argument("--controller", action="append", metavar="NAME",
+                    help="controller name or .toml design, repeatable (default: tuned, lqr)")
+    mc.add_argument("--runs", type=_positive_int("--runs"), default=1000,
+                    help="sampled plants per level (default: %(default)s)")
+    mc.add_argument("--uncertainty", nargs="+", default=[0.2],
+                    type=_number_arg("--uncertainty", float, lambda v: 0 <= v < 1,
+                                     "in [0, 1)"),
+                    help="relative spread of every uncertain parameter; several values "
+                         "give success against uncertainty (default: 0.2)")
+    mc.add_argument("--distribution", default="uniform", choices=("uniform", "normal"),
+                    help="factor 1 + u U(-1, 1) or 1 + u N(0, 1) (default: %(default)s)")
+    mc.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the draws")
+    mc.add_argument("--chunk", type=_positive_int("--chunk"), default=250,
+                    help="runs per stored chunk (default: %(default)s)")
+    mc.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
+    mc.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
+    mc.add_argument("--out", default="results/montecarlo", help="output folder; the same "
+                    "command on the same folder resumes (default: %(default)s)")
+    mc.add_argument("--quiet", action="store_true", help="no progress lines")
+    mc.set_defaults(func=cmd_montecarlo)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "
                         "each")

@@ -1,0 +1,318 @@
+"""Monte Carlo robustness with confidence intervals, stored as a resumable Parquet dataset.
+
+Every physical parameter the plant type declares uncertain is multiplied by its own factor,
+drawn jointly per run. ``uniform``: factor uniform in [1 - u, 1 + u]. ``normal``: factor
+1 + u Z with Z standard normal (a draw with a factor <= 0 is an error, never clipped). Run
+i draws from its own stream ``SeedSequence(seed).spawn(n)[i]``, so a run's plant depends on
+neither the batch size nor the chunking, and several uncertainty levels share their random
+numbers (the factors of level u are 1 + u times the same standardised draw). The controller
+is always built on the nominal plant, and every controller sees the same draws (a paired
+comparison).
+
+Success means the run settled within the horizon (every position inside its band, held for
+the observer's hold, 1 s by default). A run stops early once settled or diverged.
+
+Storage: ``DIR/runs/`` holds one Parquet file per (level, controller, chunk), each row one
+run with its run id, seed, spawn key, every factor, the initial state, the controller and
+every metric; ``DIR/manifest.json`` the command's configuration. A file is written under a
+temporary name and renamed, so a reader never sees half a chunk. Running the same command
+on the same DIR skips the chunks already there: a killed study resumes, and the final table
+equals an uninterrupted run's. ``pandas.read_parquet("DIR/runs")`` reads it all.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from ..controllers.files import make_controller
+from ..disturbances.sine import SineDisturbance
+from ..errors import ConfigError
+from ..registry import plant_entry, plant_for
+from ..simulation.simulate import simulate
+from .tune import wilson_interval
+
+__all__ = ["DISTRIBUTIONS", "draw_factors", "MonteCarloSpec", "run_montecarlo", "summarize",
+           "paired_comparison", "read_runs"]
+
+DISTRIBUTIONS = ("uniform", "normal")
+
+
+def draw_factors(fields: tuple[str, ...], run_ids, *, level: float, seed: int,
+                 distribution: str = "uniform", n_total: int | None = None) -> np.ndarray:
+    """Factors (len(run_ids), len(fields)) of the given runs at uncertainty ``level``.
+
+    Run i uses the stream ``SeedSequence(seed).spawn(n_total)[i]``; its standardised draw
+    (uniform in [-1, 1] or standard normal) is the same at every level.
+    """
+    if distribution not in DISTRIBUTIONS:
+        raise ConfigError(f"distribution: must be one of {', '.join(DISTRIBUTIONS)}, got "
+                          f"{distribution!r}")
+    run_ids = np.asarray(run_ids, dtype=np.int64)
+    n_total = int(run_ids.max()) + 1 if n_total is None else int(n_total)
+    children = np.random.SeedSequence(seed).spawn(n_total)
+    out = np.empty((run_ids.size, len(fields)))
+    for j, i in enumerate(run_ids):
+        rng = np.random.default_rng(children[int(i)])
+        if distribution == "uniform":
+            # the same stream as registry.random_factors: uniform(1 - u, 1 + u)
+            s = rng.uniform(-1.0, 1.0, size=len(fields))
+        else:
+            s = rng.standard_normal(len(fields))
+        out[j] = 1.0 + level * s
+    if np.any(out <= 0):
+        raise ConfigError(f"uncertainty: a {distribution} factor of {level:g} drew a parameter "
+                          f"<= 0 (factor {out.min():.3g}); use a smaller --uncertainty")
+    return out
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """What a Monte Carlo study runs; saved as DIR/manifest.json and checked on resume."""
+
+    plant: str
+    scenario: str
+    controllers: tuple
+    runs: int
+    levels: tuple
+    seed: int = 0
+    distribution: str = "uniform"
+    t_final: float | None = None
+    dt: float = 1e-4
+    chunk: int = 250
+
+    def __post_init__(self) -> None:
+        entry = plant_entry(self.plant)
+        entry.scenario(self.scenario)
+        if not self.controllers:
+            raise ConfigError("controller: give at least one controller")
+        if not (isinstance(self.runs, int) and self.runs >= 1):
+            raise ConfigError(f"runs: must be an integer >= 1, got {self.runs!r}")
+        if not self.levels:
+            raise ConfigError("uncertainty: give at least one level")
+        for u in self.levels:
+            if not (isinstance(u, (int, float)) and math.isfinite(u) and 0 <= u < 1):
+                raise ConfigError(f"uncertainty: each level must lie in [0, 1), got {u!r} (a "
+                                  f"factor 1 - u <= 0 would make a mass or length <= 0)")
+        if self.distribution not in DISTRIBUTIONS:
+            raise ConfigError(f"distribution: must be one of {', '.join(DISTRIBUTIONS)}, got "
+                              f"{self.distribution!r}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ConfigError(f"seed: must be an integer >= 0, got {self.seed!r}")
+        if not (isinstance(self.chunk, int) and self.chunk >= 1):
+            raise ConfigError(f"chunk: must be an integer >= 1, got {self.chunk!r}")
+
+    def to_dict(self) -> dict:
+        """The spec as plain values (the manifest's ``spec``)."""
+        return {"plant": self.plant, "scenario": self.scenario,
+                "controllers": list(self.controllers), "runs": self.runs,
+                "levels": list(self.levels), "seed": self.seed,
+                "distribution": self.distribution, "t_final": self.t_final, "dt": self.dt,
+                "chunk": self.chunk}
+
+
+def _chunk_path(runs_dir: Path, li: int, ci: int, k: int) -> Path:
+    return runs_dir / f"part-l{li:02d}-c{ci:02d}-{k:05d}.parquet"
+
+
+def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
+    """Run (or resume) the study into ``out``; return the chunk files, in order.
+
+    Every controller is built, and the manifest compared with an existing one, before any
+    file is written; a DIR holding another study is an error.
+    """
+    import pandas as pd
+
+    entry = plant_entry(spec.plant)
+    sc = entry.scenario(spec.scenario)
+    nominal = entry.params()
+    ctrls = [make_controller(c, spec.plant, nominal) for c in spec.controllers]
+    fields = tuple(plant_for(nominal).uncertain_fields)
+    for u in spec.levels:  # a bad level fails before anything is written
+        draw_factors(fields, range(spec.runs), level=u, seed=spec.seed,
+                     distribution=spec.distribution, n_total=spec.runs)
+    out = Path(out)
+    manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
+                "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet"}
+    mpath = out / "manifest.json"
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        if old.get("spec") != manifest["spec"]:
+            raise ConfigError(f"--out: {out} holds another study ({mpath}); use a new folder")
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    if not mpath.exists():
+        mpath.write_text(json.dumps(manifest, indent=2))
+    tf = spec.t_final if spec.t_final is not None else sc.t_final
+    x0 = np.asarray(sc.x0, float)
+    dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
+    paths = []
+    n_chunks = math.ceil(spec.runs / spec.chunk)
+    total = len(spec.levels) * len(ctrls) * n_chunks
+    done = 0
+    for li, u in enumerate(spec.levels):
+        for k in range(n_chunks):
+            ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
+            factors = draw_factors(fields, ids, level=u, seed=spec.seed,
+                                   distribution=spec.distribution, n_total=spec.runs)
+            plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True)))
+                      for f in factors]
+            for ci, (name, ctrl) in enumerate(zip(spec.controllers, ctrls, strict=True)):
+                path = _chunk_path(runs_dir, li, ci, k)
+                paths.append(path)
+                done += 1
+                if path.exists():
+                    continue
+                table = simulate(plants, ctrl, np.tile(x0, (ids.size, 1)), t_final=tf,
+                                 dt=spec.dt, stop_on_settle=True,
+                                 disturbance=[dist] * ids.size, seeds=spec.seed)
+                df = table.to_pandas()
+                df["run_id"] = ids
+                df["spawn_key"] = ids
+                df["level"] = float(u)
+                df["distribution"] = spec.distribution
+                df["controller"] = name
+                df["scenario"] = spec.scenario
+                df["version"] = __version__
+                for j, f in enumerate(fields):
+                    df[f"factor_{f}"] = factors[:, j]
+                df["x0"] = [list(map(float, x0))] * ids.size
+                for col in df.columns:  # one Arrow type per column in every chunk
+                    if df[col].dtype == object and all(isinstance(v, str) or v is None
+                                                       for v in df[col]):
+                        df[col] = df[col].astype("string")
+                tmp = path.with_suffix(f".tmp{os.getpid()}")
+                df.to_parquet(tmp, index=False)
+                os.replace(tmp, path)  # a reader never sees half a chunk
+                if progress:
+                    progress(f"[{done}/{total}] level {u:g}, {name}: {ids.size} runs")
+    _ = pd  # pandas writes the chunks (pyarrow engine)
+    return paths
+
+
+def read_runs(out):
+    """All rows of a study in run order: level, controller, run id."""
+    import pandas as pd
+
+    df = pd.read_parquet(Path(out) / "runs")
+    return df.sort_values(["level", "controller", "run_id"], kind="stable").reset_index(
+        drop=True)
+
+
+def summarize(df, order=None) -> list[dict]:
+    """Per (level, controller): success with its Wilson 95 % interval, diverged and neither
+    counts, settling-time and peak-|u| quantiles (of the runs that settled / did not
+    diverge). ``order``: the controllers' order (default: as they appear)."""
+    out = []
+    groups = dict(iter(df.groupby(["level", "controller"], sort=False)))
+    names = list(order) if order is not None else list(dict.fromkeys(df["controller"]))
+    keys = sorted(groups, key=lambda k: (k[0], names.index(k[1])))
+    for level, name in keys:
+        g = groups[(level, name)]
+        n = len(g)
+        k = int(g["settled"].sum())
+        lo, hi = wilson_interval(k, n)
+        ts = g.loc[g["settled"], "settling_time_s"].to_numpy(float)
+        pk = g.loc[~g["diverged"], "peak_abs_u"].to_numpy(float)
+
+        def q(v, p):
+            return float(np.quantile(v, p)) if v.size else None
+
+        out.append({"level": float(level), "controller": name, "runs": n, "settled": k,
+                    "diverged": int(g["diverged"].sum()),
+                    "neither": int(n - k - g["diverged"].sum()), "success_rate": k / n,
+                    "wilson_low": lo, "wilson_high": hi,
+                    "settling_time_s": {"p10": q(ts, 0.1), "median": q(ts, 0.5),
+                                        "p90": q(ts, 0.9)},
+                    "peak_abs_u": {"median": q(pk, 0.5), "p95": q(pk, 0.95),
+                                   "max": q(pk, 1.0)}})
+    return out
+
+
+def paired_comparison(df, a: str, b: str, level: float) -> dict:
+    """McNemar's exact test of success, controller ``a`` against ``b``, on the same draws.
+
+    Only the discordant pairs count: ``a_only`` runs that a settled and b did not, ``b_only``
+    the reverse; under equal success rates each discordant pair is a fair coin
+    (scipy's exact binomial test, two-sided).
+    """
+    from scipy.stats import binomtest
+
+    ga = df[(df["level"] == level) & (df["controller"] == a)].set_index("run_id")["settled"]
+    gb = df[(df["level"] == level) & (df["controller"] == b)].set_index("run_id")["settled"]
+    ga, gb = ga.align(gb, join="inner")
+    a_only = int((ga & ~gb).sum())
+    b_only = int((~ga & gb).sum())
+    n = a_only + b_only
+    p = float(binomtest(a_only, n, 0.5).pvalue) if n else 1.0
+    return {"level": float(level), "a": a, "b": b, "pairs": int(ga.size), "a_only": a_only,
+            "b_only": b_only, "p_value": p, "significant": bool(p < 0.05)}
+
+
+def plot_study(df, summary: list[dict], path, *, input_unit: str = "") -> None:
+    """Histograms of settling time and peak |u| per controller (first level), and success
+    against uncertainty with Wilson 95 % bars when there are several levels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    levels = sorted({s["level"] for s in summary})
+    names = list(dict.fromkeys(s["controller"] for s in summary))
+    ncol = 3 if len(levels) > 1 else 2
+    fig, axes = plt.subplots(1, ncol, figsize=(5 * ncol, 3.8))
+    first = df[df["level"] == levels[0]]
+
+    def common_bins(values, log: bool):
+        v = np.concatenate([x for x in values if x.size]) if any(x.size for x in values) \
+            else np.array([1.0])
+        lo, hi = float(v.min()), float(v.max())
+        if hi <= lo:  # every run the same: a visible bin around it
+            lo, hi = lo * 0.95 if lo > 0 else lo - 0.05, hi * 1.05 if hi > 0 else hi + 0.05
+        return np.logspace(np.log10(lo), np.log10(hi), 31) if log else np.linspace(lo, hi, 31)
+
+    groups = [first[first["controller"] == name] for name in names]
+    ts_all = [g.loc[g["settled"], "settling_time_s"].to_numpy(float) for g in groups]
+    pk_all = [g.loc[~g["diverged"], "peak_abs_u"].to_numpy(float) for g in groups]
+    pk_all = [v[v > 0] for v in pk_all]
+    tb, pb = common_bins(ts_all, False), common_bins(pk_all, True)
+    for i, (name, g, ts, pk) in enumerate(zip(names, groups, ts_all, pk_all, strict=True)):
+        if ts.size:
+            axes[0].hist(ts, bins=tb, alpha=0.5, color=f"C{i}",
+                         label=f"{name} ({ts.size}/{len(g)} settled)")
+        if pk.size:
+            axes[1].hist(pk, bins=pb, alpha=0.5, color=f"C{i}", label=name)
+    axes[0].set_xlabel("settling time (s)")
+    axes[0].set_ylabel("runs")
+    axes[0].set_title(f"settled runs, uncertainty ±{100 * levels[0]:g} %", fontsize=9)
+    axes[1].set_xscale("log")
+    axes[1].set_xlabel(f"peak |u| ({input_unit})" if input_unit else "peak |u|")
+    axes[1].set_title("runs that did not diverge", fontsize=9)
+    for ax in axes[:2]:
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    if len(levels) > 1:
+        ax = axes[2]
+        for i, name in enumerate(names):
+            rows = sorted((s for s in summary if s["controller"] == name),
+                          key=lambda s: s["level"])
+            x = np.array([100 * s["level"] for s in rows])
+            y = np.array([s["success_rate"] for s in rows])
+            lo = y - np.array([s["wilson_low"] for s in rows])
+            hi = np.array([s["wilson_high"] for s in rows]) - y
+            ax.errorbar(x, 100 * y, yerr=100 * np.vstack([lo, hi]), marker="o", capsize=3,
+                        color=f"C{i}", label=name)
+        ax.set_xlabel("uncertainty (± %)")
+        ax.set_ylabel("settled (%), Wilson 95 %")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
