@@ -439,6 +439,21 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
+def cmd_rerun(args) -> int:
+    from .analysis.montecarlo import rerun_row
+
+    stored, again = rerun_row(args.dir, args.run_id, controller=args.controller,
+                              level=args.level)
+    rows = [[k, _fmt(stored[k], ".17g"), _fmt(again[k], ".17g"),
+             "yes" if stored[k] == again[k] else "NO"] for k in stored]
+    print(_align(["metric", "stored", "re-run", "equal"], rows))
+    same = all(stored[k] == again[k] for k in stored)
+    print("re-run equals the stored row bit for bit" if same else
+          "re-run differs from the stored row (see docs/numerics.md: the process that "
+          "compiled a kernel differs from later ones in the last bits)")
+    return 0
+
+
 def _a_factor_arg(text: str):
     if text == "search":
         return text
@@ -660,6 +675,15 @@ def build_parser() -> argparse.ArgumentParser:
                     "command on the same folder resumes (default: %(default)s)")
     mc.add_argument("--quiet", action="store_true", help="no progress lines")
     mc.set_defaults(func=cmd_montecarlo)
+
+    rr = sub.add_parser("rerun", help="run one row of a Monte Carlo study again from its own "
+                        "stored configuration and compare its metrics")
+    rr.add_argument("dir", metavar="DIR", help="the study's folder (--out of montecarlo)")
+    rr.add_argument("run_id", type=_number_arg("RUN_ID", int, lambda v: v >= 0, ">= 0"),
+                    metavar="RUN_ID")
+    rr.add_argument("--controller", default=None, help="which controller's row")
+    rr.add_argument("--level", type=float, default=None, help="which uncertainty level")
+    rr.set_defaults(func=cmd_rerun)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "
                         "each")

@@ -148,3 +148,26 @@ def test_cli_writes_summary_and_figure(tmp_path, capsys):
     assert (out / "manifest.json").exists() and (out / "summary.json").exists()
     df = pd.read_parquet(out / "runs")
     assert len(df) == 2 * 2 * 8 and set(df["level"]) == {0.1, 0.3}
+
+
+def test_a_row_reruns_from_its_own_config(tmp_path):
+    """A row replayed by `underact rerun` in another process equals the stored metrics bit
+    for bit, when the process that wrote the study loaded its kernel from the cache (the
+    first process in an empty cache is the documented exception, docs/numerics.md)."""
+    import os
+
+    env = {**os.environ, "UNDERACT_CACHE_DIR": str(tmp_path / "cache")}
+    study = ["montecarlo", "paper-1", "--runs", "4", "--t-final", "2", "--controller", "tuned",
+             "--quiet"]
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "underact.cli", *args], env=env,
+                              capture_output=True, text=True)
+
+    assert cli(*study, "--out", str(tmp_path / "first")).returncode == 0  # compiles
+    assert cli(*study, "--out", str(tmp_path / "mc")).returncode == 0  # loads from cache
+    r = cli("rerun", str(tmp_path / "mc"), "2")
+    assert r.returncode == 0, r.stderr
+    assert "bit for bit" in r.stdout and " NO" not in r.stdout
+    bad = cli("rerun", str(tmp_path / "mc"), "9")
+    assert bad.returncode == 2 and "run ids 0..3" in bad.stderr

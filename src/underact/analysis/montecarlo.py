@@ -39,7 +39,7 @@ from ..simulation.simulate import simulate
 from .tune import wilson_interval
 
 __all__ = ["DISTRIBUTIONS", "draw_factors", "MonteCarloSpec", "run_montecarlo", "summarize",
-           "paired_comparison", "read_runs"]
+           "paired_comparison", "read_runs", "rerun_row"]
 
 DISTRIBUTIONS = ("uniform", "normal")
 
@@ -183,6 +183,8 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
                 for j, f in enumerate(fields):
                     df[f"factor_{f}"] = factors[:, j]
                 df["x0"] = [list(map(float, x0))] * ids.size
+                # the whole configuration of each run: `underact rerun` replays it exactly
+                df["run_config"] = [json.dumps(c) for c in table.configs]
                 for col in df.columns:  # one Arrow type per column in every chunk
                     if df[col].dtype == object and all(isinstance(v, str) or v is None
                                                        for v in df[col]):
@@ -316,3 +318,38 @@ def plot_study(df, summary: list[dict], path, *, input_unit: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+METRIC_COLUMNS = ("settled", "settling_time_s", "diverged", "divergence_time_s",
+                  "peak_abs_u", "control_energy", "saturated_fraction", "t_reached")
+
+
+def rerun_row(out, run_id: int, *, controller: str | None = None,
+              level: float | None = None) -> tuple[dict, dict]:
+    """Run one stored row again from its own ``run_config``; (stored, re-run) metrics.
+
+    ``controller`` and ``level`` select the row when the study has several; a choice that
+    matches no row, or several, is a ConfigError listing what there is.
+    """
+    from ..scenarios import simulate_from_config
+
+    df = read_runs(out)
+    sel = df[df["run_id"] == int(run_id)]
+    for col, val, opt in (("controller", controller, "--controller"),
+                          ("level", level, "--level")):
+        if val is not None:
+            sel = sel[sel[col] == val]
+        elif sel[col].nunique() > 1:
+            raise ConfigError(f"{opt}: the study has several ({', '.join(map(str, sorted(set(sel[col]))))}); "
+                              f"choose one")
+    if len(sel) != 1:
+        raise ConfigError(f"run id {run_id}: {len(sel)} rows match in {out} (run ids 0.."
+                          f"{int(df['run_id'].max())}, controllers "
+                          f"{', '.join(sorted(set(df['controller'])))}, levels "
+                          f"{', '.join(map(str, sorted(set(df['level']))))})")
+    row = sel.iloc[0]
+    res = simulate_from_config(json.loads(row["run_config"]))
+    stored = {k: (None if isinstance(row[k], float) and math.isnan(row[k]) else row[k].item()
+                  if hasattr(row[k], "item") else row[k]) for k in METRIC_COLUMNS}
+    again = {k: res.metrics.get(k) for k in METRIC_COLUMNS}
+    return stored, again
