@@ -454,6 +454,40 @@ def cmd_rerun(args) -> int:
     return 0
 
 
+def cmd_roa(args) -> int:
+    from .analysis.roa import parse_axis, plot_roa, roa_map
+    from .jsonsafe import dumps
+    from .registry import plant_for
+
+    entry = plant_entry(args.plant)
+    entry.scenario(args.scenario)
+    default = ["phi:-1.4:1.4:29", "phi_dot:-10:10:29"] if args.plant != "cart-pole" else \
+        ["theta:-1.4:1.4:29", "theta_dot:-10:10:29"]
+    grid = args.grid or default
+    if len(grid) != 2:
+        raise UnderactError(f"--grid: give two axes NAME:LO:HI:N, got {len(grid)}")
+    xa, ya = (parse_axis(g) for g in grid)
+    controllers = args.controller or ["tuned", "lqr"]
+    t0 = time.perf_counter()
+    maps = roa_map(args.plant, controllers, args.scenario, xa, ya, t_final=args.t_final,
+                   dt=args.dt)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = plant_for(entry.params())
+    units = dict(zip(model.state_names, model.state_units, strict=True))
+    boundary = model.state_names[model.normal_form().unactuated]
+    plot_roa(maps, out / "roa.png", title=f"{args.scenario} on {args.plant}: settled region "
+             f"over {xa.name}(0) x {ya.name}(0)", units=units, boundary=boundary)
+    (out / "roa.json").write_text(dumps({"version": __version__, "plant": args.plant,
+                                         "scenario": args.scenario,
+                                         "maps": [m.to_dict() for m in maps]}, indent=2))
+    for m in maps:
+        print(f"{m.controller}: {100 * m.settled_fraction:.1f} % of {m.settled.size} starts "
+              f"settled, {int(m.diverged.sum())} diverged")
+    print(f"wrote {out}/roa.png, roa.json ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 def _a_factor_arg(text: str):
     if text == "search":
         return text
@@ -684,6 +718,20 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--controller", default=None, help="which controller's row")
     rr.add_argument("--level", type=float, default=None, help="which uncertainty level")
     rr.set_defaults(func=cmd_rerun)
+
+    ro = sub.add_parser("roa", help="region of attraction: a grid over two initial "
+                        "coordinates, a heat map per controller")
+    ro.add_argument("scenario", metavar="SCENARIO", help="the scenario (plant, disturbance, "
+                    "the other initial coordinates)")
+    ro.add_argument("--plant", default="qube-servo-2", choices=plant_names())
+    ro.add_argument("--controller", action="append", metavar="NAME",
+                    help="controller name or .toml design, repeatable (default: tuned, lqr)")
+    ro.add_argument("--grid", nargs="+", metavar="NAME:LO:HI:N",
+                    help="two axes, e.g. phi:-1.4:1.4:29 phi_dot:-10:10:29 (the default)")
+    ro.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
+    ro.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
+    ro.add_argument("--out", default="results/roa", help="output folder (default: %(default)s)")
+    ro.set_defaults(func=cmd_roa)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "
                         "each")

@@ -49,7 +49,7 @@ def test_estimator_fields_and_refusals(qube_entry, qube):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             d.with_(**bad)
     c = FiniteTimeController(d.with_(a_estimator=50.0, a_factor=1.25), qube, warn=False)
-    assert c.n_states == d.rbf.n_weights + 17
+    assert c.n_states == d.rbf.n_weights + 26
     # the initial state holds the prior: a_hat(0) = a_factor a_nom
     assert c.a_hat(c.initial_state()) == pytest.approx(1.25 * qube.a, rel=1e-12)
     plain = FiniteTimeController(d, qube, warn=False)
@@ -110,9 +110,8 @@ def test_law_uses_z_of_a_hat(qube_entry, qube):
     base = preset_design("tuned-nominal", qube_entry).with_(a_factor=1.25)
     adapt = FiniteTimeController(base.with_(a_estimator=50.0), qube, warn=False)
     fixed = FiniteTimeController(base, qube, warn=False)
-    w = adapt.initial_state()
+    w = adapt.state_with_a_hat(1.1 * qube.a)
     o = base.rbf.n_weights
-    w[o + 14] = base.a_estimator_prior * (1.1 - 1.0)
     assert adapt.a_hat(w) == pytest.approx(1.1 * qube.a, rel=1e-12)
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(-1, 1, 20), rng.uniform(-3, 3, 20),
@@ -123,3 +122,16 @@ def test_law_uses_z_of_a_hat(qube_entry, qube):
     ref_u, _ = ReferenceFiniteTime.of(fixed).law(nf.to_normal(X), np.zeros((20, o)))
     np.testing.assert_allclose(u, ref_u, rtol=1e-9, atol=1e-12)
     assert np.max(np.abs(u - fixed.control(0.0, X))) > 1e-3 * np.max(np.abs(u))
+
+
+def test_a_start_that_moves_is_not_biased(qube_entry, qube):
+    """From phi'(0) != 0 the filters start off their signals; that start is an unknown of the
+    fit, so a_hat still ends at the plant's own a (0.771 a_nom here; without the start's
+    term it ended at 0.68 and the loop in a 1e-3 rad limit cycle), and the run settles."""
+    true = qube_entry.scenario("near-upright").true_params(qube)
+    c = FiniteTimeController(preset_design("tuned", qube_entry), qube, warn=False)
+    x0 = np.array([[0.0, 0.0, 0.3, -2.4], [0.0, 0.0, 0.5, -4.0], [0.0, 1.0, -0.5, 4.0]])
+    t = ua.simulate([true] * 3, c, x0, t_final=6.0)
+    np.testing.assert_allclose(np.asarray(t["final_a_hat_ratio"]), true.a / qube.a,
+                               rtol=5e-3)
+    assert np.all(t["settled"])

@@ -53,9 +53,10 @@ def test_finite_time_law_matches_oracle(qube, qube_entry, law, leak, scaling, ce
     if ctrl.adapts_a:  # an estimator state that integration can reach: R = prior I + Gram
         m = d.rbf.n_weights
         for i in range(len(x)):
-            g = rng.normal(size=(3, 3))
-            w[i, m + 5:m + 14] = (np.eye(3) + g @ g.T).ravel()
-            w[i, m + 14:] = rng.normal(size=3) * 0.3
+            g = rng.normal(size=(4, 4))
+            w[i, m + 5] = rng.uniform(0.0, 1.0)  # exp(-lam t)
+            w[i, m + 6:m + 22] = (np.eye(4) + g @ g.T).ravel()
+            w[i, m + 22:] = rng.normal(size=4) * 0.3
     u, dw = ctrl.evaluate(0.0, x, w)
     u_ref, dw_ref = ReferenceFiniteTime.of(ctrl).law(ctrl.normal_form.to_normal(x), w)
     np.testing.assert_allclose(u, u_ref, rtol=1e-11, atol=1e-300)

@@ -62,7 +62,7 @@ class FiniteTimeDesign:
     # bandwidth (1/s) of the filters of a least-squares estimator of a from the unactuated
     # row, 0 = off; the prior's weight; the projection interval of a_hat as factors of a_nom
     a_estimator: float = 0.0
-    a_estimator_prior: float = 1.0
+    a_estimator_prior: float = 0.01
     a_bounds: tuple = (0.5, 2.0)
 
     def __post_init__(self) -> None:
@@ -238,22 +238,25 @@ _H = layout("FiniteTime", ("sign", "beta_n_gain", "g_theta", "two_s", "literal",
                            # interval, the scratch offset of the corrected z
                            "lam_f", "a_nf", "a0", "g0", "k0", "d0", "s_g", "s_k", "a_lo",
                            "a_hi", "o_zc"))
-N_ESTIMATOR = 17  # filters (5), R (3 x 3), b (3)
+N_ESTIMATOR = 26  # filters (5) and exp(-lam t) (1), R (4 x 4), b (4)
+N_UNKNOWN = 4  # a, g0, k0 and the filters' start (see _estimate_a)
 _HS = len(_H)
 STATUS_THETA_OVERFLOW = STATUS_CONTROLLER  # |Theta_hat| beyond theta_hat_max
 
 
 @hook
-def _estimate_a(z, w, p, dw, o):
+def _estimate_a(z, w, p, dw, o, work):
     """a_hat from the unactuated row, least squares over all data so far; writes w' at o.
 
     For the shape-variable class the unactuated row divided by m_au/cos(q_u) reads
     ``c q_a'' + a q_u'' - g0 s - k0 s c q_a'^2 + d0 q_u' = 0`` (s, c of q_u; rotary pendulum:
-    g0 = g/L, k0 = K/(m l L); cart-pole: g0 = g, k0 = 0). Filtered by H = lam/(s + lam)
-    (no accelerations needed: H[x'] = lam (x - H[x]) for x(0) = 0, so the velocities'
-    start enters as a transient ~ exp(-lam t)), it is linear in (a, g, k):
-    ``Y = -a H[q_u''] + g H[s] + k H[s c q_a'^2] - d0 H[q_u']``. Unknowns relative to the
-    nominal row, theta = theta0 + S delta; R' = phi phi^T, b' = phi r, delta = R^-1 b with
+    g0 = g/L, k0 = K/(m l L); cart-pole: g0 = g, k0 = 0). Filtered by H = lam/(s + lam), no
+    accelerations are needed: H[x'] = lam (x - H[x]) - lam exp(-lam t) x(0). The start's
+    term is one more unknown (its coefficient collects a q_u'(0) + c q_a'(0)), so a run that
+    starts moving is not biased. The row is then linear in (a, g, k, c0):
+    ``Y = -a H[q_u''] + g H[s] + k H[s c q_a'^2] + c0 lam exp(-lam t) - d0 H[q_u']``.
+    Unknowns relative to the nominal row, theta = theta0 + S delta; R' = phi phi^T,
+    b' = phi r, delta = R^-1 b (Gaussian elimination in ``work``, 24 values) with
     R(0) = prior I and b(0) = prior delta_prior (the controller's initial state).
     """
     lam = p[_H.lam_f]
@@ -268,50 +271,55 @@ def _estimate_a(z, w, p, dw, o):
     fx = w[o + 2]
     fs = w[o + 3]
     fk = w[o + 4]
+    fe = w[o + 5]
     cq = cs * qad
     dw[o] = lam * (qud - fu)
     dw[o + 1] = lam * (cq - fc)
     dw[o + 2] = lam * (sn * qud * qad - fx)
     dw[o + 3] = lam * (sn - fs)
     dw[o + 4] = lam * (sn * cs * qad * qad - fk)
+    dw[o + 5] = -lam * fe  # exp(-lam t)
     y = lam * (cq - fc) + fx
     psi_a = -lam * (qud - fu)
     r = y - (psi_a * p[_H.a0] + fs * p[_H.g0] + fk * p[_H.k0] - fu * p[_H.d0])
-    f0 = psi_a * p[_H.a0]
-    f1 = fs * p[_H.s_g]
-    f2 = fk * p[_H.s_k]
-    oR = o + 5
-    ob = o + 14
-    dw[oR] = f0 * f0
-    dw[oR + 1] = f0 * f1
-    dw[oR + 2] = f0 * f2
-    dw[oR + 3] = f1 * f0
-    dw[oR + 4] = f1 * f1
-    dw[oR + 5] = f1 * f2
-    dw[oR + 6] = f2 * f0
-    dw[oR + 7] = f2 * f1
-    dw[oR + 8] = f2 * f2
-    dw[ob] = f0 * r
-    dw[ob + 1] = f1 * r
-    dw[ob + 2] = f2 * r
-    # delta_a = (R^-1 b)_0 by Cramer's rule (R is symmetric positive definite)
-    r00 = w[oR]
-    r01 = w[oR + 1]
-    r02 = w[oR + 2]
-    r11 = w[oR + 4]
-    r12 = w[oR + 5]
-    r22 = w[oR + 8]
-    b0 = w[ob]
-    b1 = w[ob + 1]
-    b2 = w[ob + 2]
-    c00 = r11 * r22 - r12 * r12
-    c01 = r02 * r12 - r01 * r22
-    c02 = r01 * r12 - r02 * r11
-    det = r00 * c00 + r01 * c01 + r02 * c02
-    if not det > 0.0:  # R is prior I + a Gram matrix: only a hand-made state gets here
-        return p[_H.a_nf]
-    delta_a = (c00 * b0 + c01 * b1 + c02 * b2) / det
-    a_hat = p[_H.a0] * (1.0 + delta_a)
+    work[0] = psi_a * p[_H.a0]
+    work[1] = fs * p[_H.s_g]
+    work[2] = fk * p[_H.s_k]
+    work[3] = lam * fe * p[_H.a0]  # the start's term, scaled like a's (delta_3 in rad/s)
+    oR = o + 6
+    ob = oR + 16
+    for i in range(4):
+        for j in range(4):
+            dw[oR + 4 * i + j] = work[i] * work[j]
+        dw[ob + i] = work[i] * r
+    # delta = R^-1 b: Gaussian elimination with partial pivoting on [R | b] in work[4:24]
+    m = 4
+    for i in range(4):
+        for j in range(4):
+            work[m + 5 * i + j] = w[oR + 4 * i + j]
+        work[m + 5 * i + 4] = w[ob + i]
+    for c in range(4):
+        piv = c
+        for i in range(c + 1, 4):
+            if abs(work[m + 5 * i + c]) > abs(work[m + 5 * piv + c]):
+                piv = i
+        if not abs(work[m + 5 * piv + c]) > 0.0:  # only a hand-made state gets here
+            return p[_H.a_nf]
+        if piv != c:
+            for j in range(5):
+                tmp = work[m + 5 * c + j]
+                work[m + 5 * c + j] = work[m + 5 * piv + j]
+                work[m + 5 * piv + j] = tmp
+        for i in range(c + 1, 4):
+            f = work[m + 5 * i + c] / work[m + 5 * c + c]
+            for j in range(c, 5):
+                work[m + 5 * i + j] -= f * work[m + 5 * c + j]
+    for i in range(3, -1, -1):  # back substitution; delta_i lands in column 4
+        acc = work[m + 5 * i + 4]
+        for j in range(i + 1, 4):
+            acc -= work[m + 5 * i + j] * work[m + 5 * j + 4]
+        work[m + 5 * i + 4] = acc / work[m + 5 * i + i]
+    a_hat = p[_H.a0] * (1.0 + work[m + 4])
     return min(max(a_hat, p[_H.a_lo]), p[_H.a_hi])
 
 
@@ -325,7 +333,7 @@ def _law(t, x, z, w, p, dw, scratch):
     for i in range(n):
         scratch[ozc + i] = z[i]
     if p[_H.lam_f] > 0.0:  # adapting a: z_1, z_2 of eq. (7) with a_hat instead of a_nf
-        a_hat = _estimate_a(z, w, p, dw, m1)
+        a_hat = _estimate_a(z, w, p, dw, m1, scratch[ozc + n:])
         da = a_hat - p[_H.a_nf]
         scratch[ozc] = z[0] + da * math.atanh(math.sin(z[2]))
         scratch[ozc + 1] = z[1] + da * z[3] / math.cos(z[2])
@@ -459,7 +467,7 @@ class FiniteTimeController(ControllerBase):
     @property
     def n_states(self) -> int:
         """Number of controller states: the M + 1 weights Theta_hat (eq. 55) and, when a is
-        adapted, the estimator's 17 states."""
+        adapted, the estimator's 26 states."""
         return self.design.rbf.n_weights + (N_ESTIMATOR if self.adapts_a else 0)
 
     def _scratch_base(self) -> int:
@@ -470,7 +478,8 @@ class FiniteTimeController(ControllerBase):
     def scratch_size(self) -> int:
         """Work space of the law: the M + 1 features of eq. (13), the factored Gaussians of
         grid centres, and the n normal coordinates (corrected by a_hat when a is adapted)."""
-        return self._scratch_base() + self.design.n  # + the (corrected) z
+        # + the (corrected) z, + the estimator's 24 values of work space
+        return self._scratch_base() + self.design.n + (24 if self.adapts_a else 0)
 
     def initial_state(self) -> np.ndarray:
         """Theta_hat(0) = 0; when a is adapted, the estimator's filters at 0, R(0) = prior I
@@ -479,9 +488,10 @@ class FiniteTimeController(ControllerBase):
         if self.adapts_a:
             o = self.design.rbf.n_weights
             r0 = self.design.a_estimator_prior
-            w[o + 5:o + 14] = (r0 * np.eye(3)).ravel()  # R(0) = prior I
+            w[o + 5] = 1.0  # exp(-lam t) at t = 0
+            w[o + 6:o + 22] = (r0 * np.eye(N_UNKNOWN)).ravel()  # R(0) = prior I
             # b(0) = prior delta_prior: a starts at a_factor a_nom, the others at nominal
-            w[o + 14] = r0 * (self.design.a_factor - 1.0)
+            w[o + 22] = r0 * (self.design.a_factor - 1.0)
         return w
 
     def state_with_a_hat(self, a: float) -> np.ndarray:
@@ -490,7 +500,7 @@ class FiniteTimeController(ControllerBase):
         if not self.adapts_a:
             raise ConfigError("a_hat: this design does not adapt a (a_estimator = 0)")
         w = self.initial_state()
-        w[self.design.rbf.n_weights + 14] = self.design.a_estimator_prior * (
+        w[self.design.rbf.n_weights + 22] = self.design.a_estimator_prior * (
             float(a) / self.a_nominal - 1.0)
         return w
 
@@ -500,8 +510,8 @@ class FiniteTimeController(ControllerBase):
             raise ConfigError("a_hat: this design does not adapt a (a_estimator = 0)")
         o = self.design.rbf.n_weights
         w = np.asarray(w, float)
-        R = w[o + 5:o + 14].reshape(3, 3)
-        delta = np.linalg.solve(R, w[o + 14:o + 17])
+        R = w[o + 6:o + 22].reshape(N_UNKNOWN, N_UNKNOWN)
+        delta = np.linalg.solve(R, w[o + 22:o + 26])
         lo, hi = self.design.a_bounds
         return float(np.clip(self.a_nominal * (1.0 + delta[0]), lo * self.a_nominal,
                              hi * self.a_nominal))

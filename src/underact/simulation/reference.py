@@ -77,14 +77,15 @@ class ReferenceFiniteTime:
         sn, cs = np.sin(qu), np.cos(qu)
         qad = z[..., 1] - c["a_nf"] * qud / cs
         F = E[..., :5]
-        R = E[..., 5:14].reshape(E.shape[:-1] + (3, 3))
-        b = E[..., 14:17]
+        decay = E[..., 5]  # exp(-lam t): the filters' start is an unknown
+        R = E[..., 6:22].reshape(E.shape[:-1] + (4, 4))
+        b = E[..., 22:26]
         signals = np.stack([qud, cs * qad, sn * qud * qad, sn, sn * cs * qad**2], axis=-1)
         dF = c["lam"] * (signals - F)
         y = dF[..., 1] + F[..., 2]  # H[c q_a''] = lam (c q_a' - H[c q_a']) + H[s q_u' q_a']
-        psi = np.stack([-dF[..., 0], F[..., 3], F[..., 4]], axis=-1)
-        r = y - psi @ np.array([c["a0"], c["g0"], c["k0"]]) + F[..., 0] * c["d0"]
-        phi = psi * np.array([c["a0"], c["s_g"], c["s_k"]])
+        psi = np.stack([-dF[..., 0], F[..., 3], F[..., 4], c["lam"] * decay], axis=-1)
+        r = y - psi[..., :3] @ np.array([c["a0"], c["g0"], c["k0"]]) + F[..., 0] * c["d0"]
+        phi = psi * np.array([c["a0"], c["s_g"], c["s_k"], c["a0"]])
         dR = phi[..., :, None] * phi[..., None, :]
         db = phi * r[..., None]
         delta = np.linalg.solve(R, b[..., None])[..., 0]
@@ -92,7 +93,8 @@ class ReferenceFiniteTime:
         zc = z.copy()
         zc[..., 0] = z[..., 0] + (a_hat - c["a_nf"]) * np.arctanh(sn)
         zc[..., 1] = z[..., 1] + (a_hat - c["a_nf"]) * qud / cs
-        dE = np.concatenate([dF, dR.reshape(dR.shape[:-2] + (9,)), db], axis=-1)
+        dE = np.concatenate([dF, -c["lam"] * decay[..., None], dR.reshape(dR.shape[:-2] + (16,)),
+                             db], axis=-1)
         return zc, dE
 
     def errors(self, z) -> np.ndarray:
