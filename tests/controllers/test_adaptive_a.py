@@ -64,9 +64,8 @@ def test_estimator_fields_and_refusals(qube_entry, qube):
                                       ([-np.pi / 4, 0.0, np.pi / 3, 0.0], 1e-4)])
 def test_a_hat_converges_to_each_plants_a(qube_entry, qube, x0, rtol):
     """a_hat after 3 s against each of 12 draws' own a at +-20 %, starting 25 % off
-    (a_factor 1.25). Measured: at most 9e-4 off from phi(0) = 0.2 rad (the prior's weight
-    still counts there), 2e-5 from the paper's 60 degree start, where the larger motion
-    excites every term of the row (the centrifugal and the s q_u' q_a' terms included)."""
+    (a_factor 1.25); from the paper's 60 degree start the larger motion excites every term of
+    the row (the centrifugal and the s q_u' q_a' terms included), so the bound is tighter."""
     draws = ua.random_plants(qube, 12, spread=0.2, seed=3)
     c = FiniteTimeController(preset_design("tuned-nominal", qube_entry).with_(
         a_estimator=50.0, a_factor=1.25), qube, warn=False)
