@@ -120,14 +120,12 @@ def _progress(args) -> bool:
 
 
 def cmd_reproduce(args) -> int:
-    from .controllers.files import make_controller
     from .plotting import write_paper_figures
     from .scenarios import run_scenario
 
     entry = plant_entry(args.plant)
     scenarios = entry.reproduce_scenarios
-    make_controller(args.controller, args.plant)  # a bad name or file fails before any output
-    _warn_unstable_gains([args.controller, "paper"], args.plant)
+    _check_controllers([args.controller, "paper"], args.plant)
     out = Path(args.out)
     cfg_dir = out / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
@@ -195,7 +193,7 @@ def cmd_run(args) -> int:
         if args.scenario is None:
             raise UnderactError("run: give a SCENARIO or --config FILE")
         plant_entry(args.plant).scenario(args.scenario)
-        _warn_unstable_gains([args.controller], args.plant)
+        _check_controllers([args.controller], args.plant)
         res = run_scenario(args.scenario, plant=args.plant, controller=args.controller,
                            dt=args.dt, t_final=args.t_final, damping=args.damping,
                            model=args.model, progress=_progress(args),
@@ -272,12 +270,8 @@ def cmd_compare(args) -> int:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
     controllers = default_controllers() + list(args.controller or [])
-    from .controllers.files import make_controller
-
     for p in plants:
-        for c in controllers:
-            make_controller(c, p, u_max=args.u_max)  # a bad name or file fails here
-        _warn_unstable_gains(controllers, p)
+        _check_controllers(controllers, p, u_max=args.u_max)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
     runs: list = []
@@ -335,10 +329,7 @@ def cmd_analyze(args) -> int:
     for sc in scenarios:
         entry.scenario(sc)  # fail before creating anything
     controllers = args.controller or ["tuned", "backstepping", "sliding-mode", "lqr"]
-    from .controllers.files import make_controller
-
-    for c in controllers:
-        make_controller(c, args.plant)  # an unknown name fails here, before any run
+    _check_controllers(controllers, args.plant, warn=False)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = (lambda m: print(m, file=sys.stderr)) if _progress(args) else None
@@ -372,16 +363,19 @@ def _hint_short_horizon(settled: bool, diverged: bool, t_final: float) -> None:
               f"in its band to count as settled; give a longer --t-final")
 
 
-def _warn_unstable_gains(names, plant: str) -> None:
-    """One line on stderr for each finite-time design whose linear analog is not Hurwitz."""
+def _check_controllers(names, plant: str, *, u_max: float | None = None,
+                       warn: bool = True) -> None:
+    """Build every controller once before any output (a bad name or design file fails here)
+    and, with ``warn``, name on stderr each finite-time design whose linear analog is not
+    Hurwitz."""
     from .controllers.design import hurwitz_conditions, linear_analog_poles
     from .controllers.files import make_controller
     from .controllers.wrapped import unwrap
 
     for name in dict.fromkeys(names):
-        base = unwrap(make_controller(name, plant))[0]
+        base = unwrap(make_controller(name, plant, u_max=u_max))[0]
         gains = getattr(base, "gains", None)
-        if gains is not None and not gains.hurwitz:
+        if warn and gains is not None and not gains.hurwitz:
             why = "; ".join(hurwitz_conditions(gains.beta)) or "a pole in the right half plane"
             poles = ", ".join(f"{p:.3g}" for p in linear_analog_poles(gains.beta))
             print(f"underact: warning: {name}: gains beta = {[float(b) for b in gains.beta]} are "
@@ -408,7 +402,7 @@ def cmd_montecarlo(args) -> int:
                           runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
                           chunk=args.chunk)
-    _warn_unstable_gains(spec.controllers, args.plant)
+    _check_controllers(spec.controllers, args.plant)
     log = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
     t0 = time.perf_counter()
     run_montecarlo(spec, args.out, progress=log)
