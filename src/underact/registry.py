@@ -240,6 +240,38 @@ def plant_for(obj):
     return cls(obj)
 
 
+DISTRIBUTIONS = ("uniform", "normal")
+
+
+def draw_factors(fields: tuple[str, ...], run_ids, *, level: float, seed: int,
+                 distribution: str = "uniform", n_total: int | None = None) -> np.ndarray:
+    """Factors (len(run_ids), len(fields)) of the given runs at uncertainty ``level``.
+
+    Run i uses its own stream ``SeedSequence(seed).spawn(n_total)[i]``, so its draw depends
+    on neither the batch nor the chunk it is run in. ``uniform``: each factor uniform in
+    [1 - level, 1 + level]; ``normal``: 1 + level Z, Z standard normal. Either way the
+    underlying random numbers are the same at every level (common random numbers). A factor
+    <= 0 is an error, never clipped.
+    """
+    if distribution not in DISTRIBUTIONS:
+        raise ConfigError(f"distribution: must be one of {', '.join(DISTRIBUTIONS)}, got "
+                          f"{distribution!r}")
+    run_ids = np.asarray(run_ids, dtype=np.int64)
+    n_total = int(run_ids.max()) + 1 if n_total is None else int(n_total)
+    children = np.random.SeedSequence(seed).spawn(n_total)
+    out = np.empty((run_ids.size, len(fields)))
+    for j, i in enumerate(run_ids):
+        rng = np.random.default_rng(children[int(i)])
+        if distribution == "uniform":
+            out[j] = rng.uniform(1 - level, 1 + level, size=len(fields))
+        else:
+            out[j] = 1.0 + level * rng.standard_normal(len(fields))
+    if np.any(out <= 0):
+        raise ConfigError(f"uncertainty: a {distribution} factor of {level:g} drew a parameter "
+                          f"<= 0 (factor {out.min():.3g}); use a smaller --uncertainty")
+    return out
+
+
 def random_factors(fields: tuple[str, ...], n: int, *, spread: float, seed: int) -> list[dict]:
     """n dicts of factors uniform in [1 - spread, 1 + spread], run i from its own stream
     ``SeedSequence(seed).spawn(n)[i]`` (so a run's draw does not depend on the batch size)."""
@@ -247,11 +279,8 @@ def random_factors(fields: tuple[str, ...], n: int, *, spread: float, seed: int)
         raise ConfigError(f"spread: must lie in [0, 1), got {spread!r}")
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"n: must be an integer >= 1, got {n!r}")
-    out = []
-    for child in np.random.SeedSequence(seed).spawn(int(n)):
-        f = np.random.default_rng(child).uniform(1 - spread, 1 + spread, size=len(fields))
-        out.append(dict(zip(fields, f.tolist(), strict=True)))
-    return out
+    f = draw_factors(tuple(fields), range(int(n)), level=spread, seed=seed, n_total=int(n))
+    return [dict(zip(fields, row.tolist(), strict=True)) for row in f]
 
 
 def random_plants(nominal, n: int, *, spread: float = 0.2, seed: int = 0,

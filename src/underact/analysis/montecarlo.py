@@ -1,11 +1,11 @@
 """Monte Carlo robustness with confidence intervals, stored as a resumable Parquet dataset.
 
 Every physical parameter the plant type declares uncertain is multiplied by its own factor,
-drawn jointly per run. ``uniform``: factor uniform in [1 - u, 1 + u]. ``normal``: factor
-1 + u Z with Z standard normal (a draw with a factor <= 0 is an error, never clipped). Run
-i draws from its own stream ``SeedSequence(seed).spawn(n)[i]``, so a run's plant depends on
-neither the batch size nor the chunking, and several uncertainty levels share their random
-numbers (the factors of level u are 1 + u times the same standardised draw). The controller
+drawn jointly per run (:func:`underact.registry.draw_factors`). ``uniform``: factor uniform
+in [1 - u, 1 + u]. ``normal``: factor 1 + u Z with Z standard normal (a draw with a factor
+<= 0 is an error, never clipped). Run i draws from its own stream
+``SeedSequence(seed).spawn(n)[i]``, so a run's plant depends on neither the batch size nor
+the chunking, and several uncertainty levels share their random numbers. The controller
 is always built on the nominal plant, and every controller sees the same draws (a paired
 comparison).
 
@@ -34,43 +34,12 @@ from .._version import __version__
 from ..controllers.files import make_controller
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
-from ..registry import plant_entry, plant_for
+from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
 from ..simulation.simulate import simulate
-from .tune import wilson_interval
+from .robust_study import ScenarioOutcome
 
 __all__ = ["DISTRIBUTIONS", "draw_factors", "MonteCarloSpec", "run_montecarlo", "summarize",
            "paired_comparison", "read_runs", "rerun_row"]
-
-DISTRIBUTIONS = ("uniform", "normal")
-
-
-def draw_factors(fields: tuple[str, ...], run_ids, *, level: float, seed: int,
-                 distribution: str = "uniform", n_total: int | None = None) -> np.ndarray:
-    """Factors (len(run_ids), len(fields)) of the given runs at uncertainty ``level``.
-
-    Run i uses the stream ``SeedSequence(seed).spawn(n_total)[i]``; its standardised draw
-    (uniform in [-1, 1] or standard normal) is the same at every level.
-    """
-    if distribution not in DISTRIBUTIONS:
-        raise ConfigError(f"distribution: must be one of {', '.join(DISTRIBUTIONS)}, got "
-                          f"{distribution!r}")
-    run_ids = np.asarray(run_ids, dtype=np.int64)
-    n_total = int(run_ids.max()) + 1 if n_total is None else int(n_total)
-    children = np.random.SeedSequence(seed).spawn(n_total)
-    out = np.empty((run_ids.size, len(fields)))
-    for j, i in enumerate(run_ids):
-        rng = np.random.default_rng(children[int(i)])
-        if distribution == "uniform":
-            # the same stream as registry.random_factors: uniform(1 - u, 1 + u)
-            s = rng.uniform(-1.0, 1.0, size=len(fields))
-        else:
-            s = rng.standard_normal(len(fields))
-        out[j] = 1.0 + level * s
-    if np.any(out <= 0):
-        raise ConfigError(f"uncertainty: a {distribution} factor of {level:g} drew a parameter "
-                          f"<= 0 (factor {out.min():.3g}); use a smaller --uncertainty")
-    return out
-
 
 @dataclass(frozen=True)
 class MonteCarloSpec:
@@ -127,16 +96,15 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
     Every controller is built, and the manifest compared with an existing one, before any
     file is written; a DIR holding another study is an error.
     """
-    import pandas as pd
-
     entry = plant_entry(spec.plant)
     sc = entry.scenario(spec.scenario)
     nominal = entry.params()
     ctrls = [make_controller(c, spec.plant, nominal) for c in spec.controllers]
     fields = tuple(plant_for(nominal).uncertain_fields)
-    for u in spec.levels:  # a bad level fails before anything is written
-        draw_factors(fields, range(spec.runs), level=u, seed=spec.seed,
-                     distribution=spec.distribution, n_total=spec.runs)
+    # every run's factors, once per level (a bad level fails before anything is written)
+    level_factors = [draw_factors(fields, range(spec.runs), level=u, seed=spec.seed,
+                                  distribution=spec.distribution, n_total=spec.runs)
+                     for u in spec.levels]
     out = Path(out)
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
                 "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet"}
@@ -159,8 +127,7 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
     for li, u in enumerate(spec.levels):
         for k in range(n_chunks):
             ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
-            factors = draw_factors(fields, ids, level=u, seed=spec.seed,
-                                   distribution=spec.distribution, n_total=spec.runs)
+            factors = level_factors[li][ids]
             plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True)))
                       for f in factors]
             for ci, (name, ctrl) in enumerate(zip(spec.controllers, ctrls, strict=True)):
@@ -194,7 +161,6 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
                 os.replace(tmp, path)  # a reader never sees half a chunk
                 if progress:
                     progress(f"[{done}/{total}] level {u:g}, {name}: {ids.size} runs")
-    _ = pd  # pandas writes the chunks (pyarrow engine)
     return paths
 
 
@@ -217,23 +183,25 @@ def summarize(df, order=None) -> list[dict]:
     keys = sorted(groups, key=lambda k: (k[0], names.index(k[1])))
     for level, name in keys:
         g = groups[(level, name)]
-        n = len(g)
-        k = int(g["settled"].sum())
-        lo, hi = wilson_interval(k, n)
-        ts = g.loc[g["settled"], "settling_time_s"].to_numpy(float)
-        pk = g.loc[~g["diverged"], "peak_abs_u"].to_numpy(float)
+        o = ScenarioOutcome(scenario=str(g["scenario"].iloc[0]) if "scenario" in g else "",
+                            settled=g["settled"].to_numpy(bool),
+                            diverged=g["diverged"].to_numpy(bool),
+                            settling_time_s=g["settling_time_s"].to_numpy(float),
+                            peak_abs_u=g["peak_abs_u"].to_numpy(float))
+        lo, hi = o.wilson
 
-        def q(v, p):
-            return float(np.quantile(v, p)) if v.size else None
+        def measured(v: float):
+            return None if math.isnan(v) else v
 
-        out.append({"level": float(level), "controller": name, "runs": n, "settled": k,
-                    "diverged": int(g["diverged"].sum()),
-                    "neither": int(n - k - g["diverged"].sum()), "success_rate": k / n,
-                    "wilson_low": lo, "wilson_high": hi,
-                    "settling_time_s": {"p10": q(ts, 0.1), "median": q(ts, 0.5),
-                                        "p90": q(ts, 0.9)},
-                    "peak_abs_u": {"median": q(pk, 0.5), "p95": q(pk, 0.95),
-                                   "max": q(pk, 1.0)}})
+        out.append({"level": float(level), "controller": name, "runs": o.n,
+                    "settled": o.n_settled, "diverged": o.n_diverged, "neither": o.n_neither,
+                    "success_rate": o.success_rate, "wilson_low": lo, "wilson_high": hi,
+                    "settling_time_s": {"p10": measured(o.settling_time_quantile(0.1)),
+                                        "median": measured(o.settling_time_quantile(0.5)),
+                                        "p90": measured(o.settling_time_quantile(0.9))},
+                    "peak_abs_u": {"median": measured(o.peak_abs_u_quantile(0.5)),
+                                   "p95": measured(o.peak_abs_u_quantile(0.95)),
+                                   "max": measured(o.peak_abs_u_quantile(1.0))}})
     return out
 
 

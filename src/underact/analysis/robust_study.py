@@ -91,6 +91,11 @@ class ScenarioOutcome:
         v = self.peak_abs_u[~self.diverged]
         return float(np.nanmax(v)) if v.size else math.nan
 
+    def settling_time_quantile(self, q: float) -> float:
+        """The q-quantile of the settling time over the runs that settled (nan: none)."""
+        t = self.settling_time_s[self.settled]
+        return float(np.quantile(t, q)) if t.size else math.nan
+
     def peak_abs_u_quantile(self, q: float) -> float:
         """The q-quantile of peak |u| over the runs that did not diverge."""
         v = self.peak_abs_u[~self.diverged]

@@ -397,7 +397,7 @@ def unactuated_row(plant, nf, n_samples: int = 64, seed: int = 0) -> tuple:
 
     The row must have this form (the shape-variable class of docs/normal_form.md with gravity
     ~ sin q_u, a centrifugal term ~ s c q_a'^2 and viscous damping); otherwise a ConfigError
-    names the residual. ``a`` must agree with the normal form's own constant.
+    names the residual. ``a`` must agree with the plant's own normal-form constant.
     """
     if not hasattr(nf, "unactuated") or not hasattr(nf, "a"):
         raise ConfigError(f"a_estimator: needs a shape-variable normal form with a constant a, "
@@ -420,7 +420,7 @@ def unactuated_row(plant, nf, n_samples: int = 64, seed: int = 0) -> tuple:
                           f"c q_a'' + a q_u'' - g sin q_u - k s c q_a'^2 + d q_u' = 0 "
                           f"(relative residual {res:.2g}); a cannot be adapted for it")
     a = float(theta[0])
-    if abs(a - nf.a / 1.0) > 1e-6 * a and abs(a - plant.normal_form().a) > 1e-6 * a:
+    if abs(a - plant.normal_form().a) > 1e-6 * a:  # nf may be built on a_factor x a
         raise ConfigError(f"a_estimator: the fitted row gives a = {a:.6g}, the plant's normal "
                           f"form a = {plant.normal_form().a:.6g}")
     return a, float(theta[1]), float(theta[2]), float(theta[3])
