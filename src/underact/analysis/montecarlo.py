@@ -115,8 +115,10 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
             raise ConfigError(f"--out: {out} holds another study ({mpath}); use a new folder")
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    if not mpath.exists():
-        mpath.write_text(json.dumps(manifest, indent=2))
+    if not mpath.exists():  # atomic, like the chunks: a killed run never leaves half of it
+        tmp = mpath.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(manifest, indent=2))
+        os.replace(tmp, mpath)
     tf = spec.t_final if spec.t_final is not None else sc.t_final
     x0 = np.asarray(sc.x0, float)
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
