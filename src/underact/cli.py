@@ -401,11 +401,14 @@ def cmd_montecarlo(args) -> int:
                           controllers=tuple(args.controller or ["tuned", "lqr"]),
                           runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
-                          chunk=args.chunk)
+                          chunk=args.chunk, x0_spread=tuple(args.x0_spread or ()),
+                          disturbance_range=args.disturbance)
     _check_controllers(spec.controllers, args.plant)
-    log = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
+    from .progress import RunProgress
+
+    bar = RunProgress("montecarlo", quiet=args.quiet)
     t0 = time.perf_counter()
-    run_montecarlo(spec, args.out, progress=log)
+    run_montecarlo(spec, args.out, progress=bar, scheduler=args.scheduler)
     wall = time.perf_counter() - t0
     df = read_runs(args.out)
     summary = summarize(df, order=spec.controllers)
@@ -480,6 +483,20 @@ def cmd_roa(args) -> int:
               f"settled, {int(m.diverged.sum())} diverged")
     print(f"wrote {out}/roa.png, roa.json ({time.perf_counter() - t0:.1f} s)")
     return 0
+
+
+def _range_arg(option: str):
+    def parse(text: str):
+        parts = text.split(":")
+        try:
+            lo, hi = (float(v) for v in parts)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: expected LOW:HIGH, two numbers, got "
+                                             f"{text!r}") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
+            raise argparse.ArgumentTypeError(f"{option}: need 0 <= LOW <= HIGH, got {text!r}")
+        return (lo, hi)
+    return parse
 
 
 def _a_factor_arg(text: str):
@@ -699,6 +716,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs per stored chunk (default: %(default)s)")
     mc.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
     mc.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
+    mc.add_argument("--x0-spread", nargs="+", metavar="HALF_WIDTH", default=None,
+                    type=_number_arg("--x0-spread", float, lambda v: math.isfinite(v) and v >= 0,
+                                     "finite and >= 0"),
+                    help="random initial states: a uniform offset in +-HALF_WIDTH (state "
+                         "units) on the scenario's x0, one value for every state or one per "
+                         "state")
+    mc.add_argument("--disturbance", type=_range_arg("--disturbance"), default=None,
+                    metavar="LOW:HIGH",
+                    help="random disturbance: amplitude of F_d = A sin(omega t) uniform in "
+                         "[LOW, HIGH] times the plant's disturbance scale (m g l), replacing "
+                         "the scenario's")
+    mc.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the chunks on this Dask distributed scheduler (e.g. "
+                         "tcp://10.0.0.1:8786) instead of here; this process writes them")
     mc.add_argument("--out", default="results/montecarlo", help="output folder; the same "
                     "command on the same folder resumes (default: %(default)s)")
     mc.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -171,3 +171,55 @@ def test_a_row_reruns_from_its_own_config(tmp_path):
     assert "bit for bit" in r.stdout and " NO" not in r.stdout
     bad = cli("rerun", str(tmp_path / "mc"), "9")
     assert bad.returncode == 2 and "run ids 0..3" in bad.stderr
+
+
+def test_dask_local_cluster_equals_local_run(tmp_path):
+    """A real LocalCluster with two worker processes computes the same table, row for row,
+    as the local run. Both load the kernel from the same warm cache (a subprocess compiles
+    it first), so they agree bit for bit (docs/numerics.md)."""
+    import os
+
+    distributed = pytest.importorskip("dask.distributed")
+    env = {**os.environ, "UNDERACT_CACHE_DIR": str(tmp_path / "cache")}
+    study = ["montecarlo", "paper-1", "--runs", "9", "--chunk", "2", "--t-final", "1.5",
+             "--seed", "5", "--x0-spread", "0.02", "--disturbance", "0:0.1", "--quiet"]
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "underact.cli", *args], env=env,
+                              capture_output=True, text=True)
+
+    assert cli(*study, "--runs", "1", "--out", str(tmp_path / "warm")).returncode == 0
+    r = cli(*study, "--out", str(tmp_path / "local"))
+    assert r.returncode == 0, r.stderr
+    old = os.environ.get("UNDERACT_CACHE_DIR")
+    os.environ["UNDERACT_CACHE_DIR"] = env["UNDERACT_CACHE_DIR"]  # the workers inherit it
+    try:
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=None) as cluster:
+            r = cli(*study, "--scheduler", cluster.scheduler_address, "--out",
+                    str(tmp_path / "dask"))
+    finally:
+        if old is None:
+            del os.environ["UNDERACT_CACHE_DIR"]
+        else:
+            os.environ["UNDERACT_CACHE_DIR"] = old
+    assert r.returncode == 0, r.stderr
+    a, b = read_runs(tmp_path / "local"), read_runs(tmp_path / "dask")
+    assert len(a) == 18 and not b.duplicated(["controller", "run_id"]).any()
+    pd.testing.assert_frame_equal(a, b)
+    # the options drew initial states and disturbances, the same for both controllers
+    x0 = np.vstack(a["x0"].to_numpy())
+    assert np.ptp(x0[:, 2]) > 0 and np.all(np.abs(x0[:, 2] - np.pi / 3) <= 0.02 + 1e-15)
+    amp = a["disturbance_amplitude"].to_numpy()
+    assert np.ptp(amp) > 0
+    g = a.groupby("controller")
+    np.testing.assert_array_equal(*[v.to_numpy() for _, v in g["disturbance_amplitude"]])
+
+
+def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
+    out = tmp_path / "mc"
+    rc = main(["montecarlo", "near-upright", "--runs", "2", "--scheduler", "tcp://127.0.0.1:9",
+               "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--scheduler" in err and "127.0.0.1:9" in err
+    assert not out.exists()

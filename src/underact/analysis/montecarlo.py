@@ -22,9 +22,11 @@ equals an uninterrupted run's. ``pandas.read_parquet("DIR/runs")`` reads it all.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,12 +40,20 @@ from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
 from ..simulation.simulate import simulate
 from .robust_study import ScenarioOutcome
 
-__all__ = ["DISTRIBUTIONS", "draw_factors", "MonteCarloSpec", "run_montecarlo", "summarize",
-           "paired_comparison", "read_runs", "rerun_row"]
+__all__ = ["DISTRIBUTIONS", "draw_factors", "draw_extras", "MonteCarloSpec", "run_montecarlo",
+           "compute_chunk", "connect", "run_on_dask", "summarize", "paired_comparison",
+           "read_runs", "rerun_row"]
 
 @dataclass(frozen=True)
 class MonteCarloSpec:
-    """What a Monte Carlo study runs; saved as DIR/manifest.json and checked on resume."""
+    """What a Monte Carlo study runs; saved as DIR/manifest.json and checked on resume.
+
+    ``x0_spread``: half-widths (state units), one per state or one for all, of a uniform
+    offset added to the scenario's initial state per run; empty for none.
+    ``disturbance_range``: (low, high) of a sine disturbance amplitude drawn uniformly per run,
+    in units of the nominal plant's ``disturbance_scale`` (m g l for a pendulum), at the
+    scenario's frequency; ``None`` keeps the scenario's own disturbance.
+    """
 
     plant: str
     scenario: str
@@ -55,10 +65,12 @@ class MonteCarloSpec:
     t_final: float | None = None
     dt: float = 1e-4
     chunk: int = 250
+    x0_spread: tuple = ()
+    disturbance_range: tuple | None = None
 
     def __post_init__(self) -> None:
         entry = plant_entry(self.plant)
-        entry.scenario(self.scenario)
+        sc = entry.scenario(self.scenario)
         if not self.controllers:
             raise ConfigError("controller: give at least one controller")
         if not (isinstance(self.runs, int) and self.runs >= 1):
@@ -76,6 +88,19 @@ class MonteCarloSpec:
             raise ConfigError(f"seed: must be an integer >= 0, got {self.seed!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise ConfigError(f"chunk: must be an integer >= 1, got {self.chunk!r}")
+        n = len(sc.x0)
+        if len(self.x0_spread) not in (0, 1, n):
+            raise ConfigError(f"x0-spread: give one half-width or {n} (one per state), got "
+                              f"{len(self.x0_spread)}")
+        for v in self.x0_spread:
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"x0-spread: each half-width must be finite and >= 0, got {v!r}")
+        if self.disturbance_range is not None:
+            r = self.disturbance_range
+            if not (len(r) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v)
+                                        for v in r) and 0 <= r[0] <= r[1]):
+                raise ConfigError(f"disturbance: give LOW:HIGH with 0 <= LOW <= HIGH (units of "
+                                  f"the plant's disturbance scale), got {r!r}")
 
     def to_dict(self) -> dict:
         """The spec as plain values (the manifest's ``spec``)."""
@@ -83,35 +108,144 @@ class MonteCarloSpec:
                 "controllers": list(self.controllers), "runs": self.runs,
                 "levels": list(self.levels), "seed": self.seed,
                 "distribution": self.distribution, "t_final": self.t_final, "dt": self.dt,
-                "chunk": self.chunk}
+                "chunk": self.chunk, "x0_spread": list(self.x0_spread),
+                "disturbance_range": (None if self.disturbance_range is None
+                                      else list(self.disturbance_range))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MonteCarloSpec:
+        """The spec of :meth:`to_dict` (a manifest's ``spec``)."""
+        d = dict(d)
+        d["controllers"] = tuple(d["controllers"])
+        d["levels"] = tuple(d["levels"])
+        d["x0_spread"] = tuple(d.get("x0_spread", ()))
+        r = d.get("disturbance_range")
+        d["disturbance_range"] = None if r is None else tuple(r)
+        return cls(**d)
+
+    @property
+    def n_chunks(self) -> int:
+        """Chunks per (level, controller)."""
+        return math.ceil(self.runs / self.chunk)
+
+    def chunks(self):
+        """Every chunk's (level index, controller index, chunk index), in the store's order."""
+        return [(li, ci, k) for li in range(len(self.levels)) for k in range(self.n_chunks)
+                for ci in range(len(self.controllers))]
 
 
 def _chunk_path(runs_dir: Path, li: int, ci: int, k: int) -> Path:
     return runs_dir / f"part-l{li:02d}-c{ci:02d}-{k:05d}.parquet"
 
 
-def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
-    """Run (or resume) the study into ``out``; return the chunk files, in order.
+def draw_extras(spec: MonteCarloSpec, run_ids, x0, amplitude: float):
+    """Each run's initial state (rows) and disturbance amplitude, from the run's own stream.
 
-    Every controller is built, and the manifest compared with an existing one, before any
-    file is written; a DIR holding another study is an error.
+    Run i draws from the first child of its factor stream ``SeedSequence(seed).spawn(n)[i]``,
+    so the factors are the same with and without these options, and every level and
+    controller sees the same initial states and disturbances.
     """
+    run_ids = np.asarray(run_ids, dtype=np.int64)
+    x0 = np.asarray(x0, float)
+    xs = np.tile(x0, (run_ids.size, 1))
+    amp = np.full(run_ids.size, float(amplitude))
+    if not spec.x0_spread and spec.disturbance_range is None:
+        return xs, amp
+    children = np.random.SeedSequence(spec.seed).spawn(spec.runs)
+    half = np.broadcast_to(np.asarray(spec.x0_spread or (0.0,), float), x0.shape)
+    for j, i in enumerate(run_ids):
+        rng = np.random.default_rng(children[int(i)].spawn(1)[0])
+        off = rng.uniform(-1.0, 1.0, size=x0.size)
+        fd = rng.uniform(0.0, 1.0)
+        xs[j] = x0 + half * off
+        if spec.disturbance_range is not None:
+            lo, hi = spec.disturbance_range
+            amp[j] = lo + (hi - lo) * fd
+    return xs, amp
+
+
+@functools.lru_cache(maxsize=4)
+def _study_parts(spec_json: str):
+    """What every chunk of a study needs, built once per process: spec, nominal plant,
+    controllers, uncertain fields and every level's factors."""
+    spec = MonteCarloSpec.from_dict(json.loads(spec_json))
     entry = plant_entry(spec.plant)
-    sc = entry.scenario(spec.scenario)
     nominal = entry.params()
     ctrls = [make_controller(c, spec.plant, nominal) for c in spec.controllers]
     fields = tuple(plant_for(nominal).uncertain_fields)
-    # every run's factors, once per level (a bad level fails before anything is written)
     level_factors = [draw_factors(fields, range(spec.runs), level=u, seed=spec.seed,
                                   distribution=spec.distribution, n_total=spec.runs)
                      for u in spec.levels]
+    return spec, entry, nominal, ctrls, fields, level_factors
+
+
+def compute_chunk(spec_json: str, li: int, ci: int, k: int):
+    """The rows of one chunk (level ``li``, controller ``ci``, chunk ``k``) as a DataFrame.
+
+    A pure function of the spec: the local loop and a Dask worker call the same code.
+    """
+    spec, entry, nominal, ctrls, fields, level_factors = _study_parts(spec_json)
+    sc = entry.scenario(spec.scenario)
+    tf = spec.t_final if spec.t_final is not None else sc.t_final
+    ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
+    factors = level_factors[li][ids]
+    plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True))) for f in factors]
+    base_amp = sc.disturbance_amplitude(nominal)
+    scale = float(nominal.disturbance_scale)
+    x0s, rel = draw_extras(spec, ids, sc.x0, base_amp / scale if scale else 0.0)
+    amps = rel * scale if spec.disturbance_range is not None else np.full(ids.size, base_amp)
+    dists = [SineDisturbance(float(a), sc.omega) for a in amps]
+    name, ctrl = spec.controllers[ci], ctrls[ci]
+    table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt, stop_on_settle=True,
+                     disturbance=dists, seeds=spec.seed)
+    df = table.to_pandas()
+    df["run_id"] = ids
+    df["spawn_key"] = ids
+    df["level"] = float(spec.levels[li])
+    df["distribution"] = spec.distribution
+    df["controller"] = name
+    df["scenario"] = spec.scenario
+    df["version"] = __version__
+    for j, f in enumerate(fields):
+        df[f"factor_{f}"] = factors[:, j]
+    df["x0"] = [list(map(float, x)) for x in x0s]
+    df["disturbance_amplitude"] = amps
+    # the whole configuration of each run: `underact rerun` replays it exactly
+    df["run_config"] = [json.dumps(c) for c in table.configs]
+    for col in df.columns:  # one Arrow type per column in every chunk
+        if df[col].dtype == object and all(isinstance(v, str) or v is None for v in df[col]):
+            df[col] = df[col].astype("string")
+    return df
+
+
+def _write_chunk(df, path: Path) -> None:
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)  # a reader never sees half a chunk
+
+
+def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) -> list[Path]:
+    """Run (or resume) the study into ``out``; return the chunk files, in order.
+
+    Every controller is built, the scheduler reached and the manifest compared with an
+    existing one before any file is written; a DIR holding another study is an error.
+    ``progress``: a :class:`underact.progress.RunProgress` (or None). ``scheduler``: the
+    address of a Dask distributed scheduler (or a ``dask.distributed.Client``); its workers
+    compute the chunks and this process writes them.
+    """
+    spec_json = json.dumps(spec.to_dict(), sort_keys=True)
+    _study_parts(spec_json)  # builds every controller and draw: fails before any write
+    client = connect(scheduler) if scheduler is not None else None
     out = Path(out)
+    fields = _study_parts(spec_json)[4]
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
                 "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet"}
     mpath = out / "manifest.json"
     if mpath.exists():
         old = json.loads(mpath.read_text())
-        if old.get("spec") != manifest["spec"]:
+        old_spec = MonteCarloSpec.from_dict(old.get("spec", {})).to_dict() \
+            if isinstance(old.get("spec"), dict) else None
+        if old_spec != manifest["spec"]:
             raise ConfigError(f"--out: {out} holds another study ({mpath}); use a new folder")
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -119,51 +253,125 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None) -> list[Path]:
         tmp = mpath.with_suffix(f".tmp{os.getpid()}")
         tmp.write_text(json.dumps(manifest, indent=2))
         os.replace(tmp, mpath)
-    tf = spec.t_final if spec.t_final is not None else sc.t_final
-    x0 = np.asarray(sc.x0, float)
-    dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
-    paths = []
-    n_chunks = math.ceil(spec.runs / spec.chunk)
-    total = len(spec.levels) * len(ctrls) * n_chunks
-    done = 0
-    for li, u in enumerate(spec.levels):
-        for k in range(n_chunks):
-            ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
-            factors = level_factors[li][ids]
-            plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True)))
-                      for f in factors]
-            for ci, (name, ctrl) in enumerate(zip(spec.controllers, ctrls, strict=True)):
-                path = _chunk_path(runs_dir, li, ci, k)
-                paths.append(path)
-                done += 1
-                if path.exists():
-                    continue
-                table = simulate(plants, ctrl, np.tile(x0, (ids.size, 1)), t_final=tf,
-                                 dt=spec.dt, stop_on_settle=True,
-                                 disturbance=[dist] * ids.size, seeds=spec.seed)
-                df = table.to_pandas()
-                df["run_id"] = ids
-                df["spawn_key"] = ids
-                df["level"] = float(u)
-                df["distribution"] = spec.distribution
-                df["controller"] = name
-                df["scenario"] = spec.scenario
-                df["version"] = __version__
-                for j, f in enumerate(fields):
-                    df[f"factor_{f}"] = factors[:, j]
-                df["x0"] = [list(map(float, x0))] * ids.size
-                # the whole configuration of each run: `underact rerun` replays it exactly
-                df["run_config"] = [json.dumps(c) for c in table.configs]
-                for col in df.columns:  # one Arrow type per column in every chunk
-                    if df[col].dtype == object and all(isinstance(v, str) or v is None
-                                                       for v in df[col]):
-                        df[col] = df[col].astype("string")
-                tmp = path.with_suffix(f".tmp{os.getpid()}")
-                df.to_parquet(tmp, index=False)
-                os.replace(tmp, path)  # a reader never sees half a chunk
-                if progress:
-                    progress(f"[{done}/{total}] level {u:g}, {name}: {ids.size} runs")
+    chunks = spec.chunks()
+    paths = [_chunk_path(runs_dir, li, ci, k) for li, ci, k in chunks]
+    size = {c: min(spec.runs, (c[2] + 1) * spec.chunk) - c[2] * spec.chunk for c in chunks}
+    todo = [(c, p) for c, p in zip(chunks, paths, strict=True) if not p.exists()]
+    if progress:
+        progress.start(sum(size.values()), skipped=sum(size[c] for c in chunks) -
+                       sum(size[c] for c, _ in todo))
+
+    def label(c):
+        return f"level {spec.levels[c[0]]:g}, {spec.controllers[c[1]]}"
+
+    if client is None:
+        for c, path in todo:
+            _write_chunk(compute_chunk(spec_json, *c), path)
+            if progress:
+                progress.advance(size[c], label(c))
+    else:
+        run_on_dask(client, spec_json, todo, progress=progress,
+                    sizes=size, label=label)
+    if progress:
+        progress.finish()
     return paths
+
+
+# --- Dask ---------------------------------------------------------------------------------------
+def connect(scheduler):
+    """A ``dask.distributed.Client`` for ``scheduler`` (an address, or a Client as is); an
+    unreachable scheduler is a ConfigError naming ``--scheduler``."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ConfigError("--scheduler: needs dask[distributed] (pip install "
+                          "'dask[distributed]')") from exc
+    if isinstance(scheduler, Client):
+        return scheduler
+    try:
+        return Client(str(scheduler), timeout="5s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError(f"--scheduler: cannot reach a Dask scheduler at {scheduler!r} "
+                          f"({type(exc).__name__}: {exc})") from None
+
+
+_CHUNK_LOCK = threading.Lock()
+
+
+def _worker_threads(workers_per_host: dict, address: str | None = None) -> int:
+    """The numba thread count of a chunk on this worker: the host's cores shared among the
+    study's workers on that host (at least 1)."""
+    from distributed.comm import get_address_host
+
+    if address is None:
+        from dask.distributed import get_worker
+
+        address = get_worker().address
+    host = get_address_host(address)
+    return max(1, (os.cpu_count() or 1) // int(workers_per_host.get(host, 1)))
+
+
+def _dask_chunk(spec_json, c, workers_per_host):
+    """A chunk on a Dask worker: one chunk at a time per worker process (numba's default
+    threading layer is not safe under concurrent parallel calls), on its share of cores."""
+    import numba
+
+    with _CHUNK_LOCK:
+        numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS,
+                                  _worker_threads(workers_per_host)))
+        return c, compute_chunk(spec_json, *c)
+
+
+def _dask_warm(spec_json, workers_per_host):
+    """Build the study's controllers and compile (or load) each controller's kernel once on
+    this worker: one 1-run chunk of two steps. Returns the seconds it took."""
+    import time as _time
+
+    import numba
+
+    t0 = _time.perf_counter()
+    spec, entry, nominal, ctrls, fields, _ = _study_parts(spec_json)
+    sc = entry.scenario(spec.scenario)
+    with _CHUNK_LOCK:
+        numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS,
+                                  _worker_threads(workers_per_host)))
+        for ctrl in ctrls:
+            simulate([nominal], ctrl, np.asarray(sc.x0, float)[None, :], t_final=2 * spec.dt,
+                     dt=spec.dt, stop_on_settle=True,
+                     disturbance=[SineDisturbance(0.0, sc.omega)], seeds=spec.seed)
+    return _time.perf_counter() - t0
+
+
+def run_on_dask(client, spec_json: str, todo, *, progress=None, sizes=None, label=None):
+    """Compute the chunks ``todo`` ((chunk, path) pairs) on the client's workers and write
+    each as it arrives. Every worker is warmed up first (its compile paid once)."""
+    from dask.distributed import as_completed
+    from distributed.comm import get_address_host
+
+    workers = client.scheduler_info()["workers"]
+    if not workers:
+        raise ConfigError("--scheduler: the Dask cluster has no workers")
+    per_host: dict = {}
+    for addr in workers:
+        h = get_address_host(addr)
+        per_host[h] = per_host.get(h, 0) + 1
+    # one warm-up task pinned to each worker: the compile (or cache load) is paid there once
+    warm = client.gather([client.submit(_dask_warm, spec_json, per_host, workers=[w],
+                                        allow_other_workers=False, pure=False)
+                          for w in workers])
+    if progress:
+        progress.note(f"dask: {len(workers)} workers on {len(per_host)} host(s), warmed up in "
+                      f"{max(warm):.1f} s (compile or cache load, once per worker)")
+    if not todo:
+        return
+    where = dict(todo)
+    futures = [client.submit(_dask_chunk, spec_json, c, per_host, pure=False) for c, _ in todo]
+    for fut in as_completed(futures):
+        c, df = fut.result()
+        _write_chunk(df, where[c])
+        fut.release()
+        if progress:
+            progress.advance(sizes[c] if sizes else len(df), label(c) if label else "")
 
 
 def read_runs(out):
