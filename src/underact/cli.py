@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -402,7 +403,8 @@ def cmd_montecarlo(args) -> int:
                           runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
                           chunk=args.chunk, x0_spread=tuple(args.x0_spread or ()),
-                          disturbance_range=args.disturbance)
+                          disturbance_range=args.disturbance,
+                          early_exit=not args.no_early_exit)
     _check_controllers(spec.controllers, args.plant)
     from .progress import RunProgress
 
@@ -433,6 +435,58 @@ def cmd_montecarlo(args) -> int:
               f"{p['a']} settled, {p['b_only']} only {p['b']}; McNemar p = "
               f"{p['p_value']:.3g} ({verdict} at 5 %)")
     print(f"wrote {out}/runs/ (Parquet), summary.json, montecarlo.png ({wall:.1f} s)")
+    return 0
+
+
+def cmd_robustness(args) -> int:
+    from .analysis.robustness_suite import SUCCESS, plot_suite, run_suite
+    from .jsonsafe import dumps
+    from .progress import RunProgress
+
+    entry = plant_entry(args.plant)
+    entry.scenario(args.scenario)
+    controllers = args.controller or ["tuned", "lqr"]
+    _check_controllers(controllers, args.plant)
+    bar = RunProgress("robustness", quiet=args.quiet)
+    t0 = time.perf_counter()
+    res = run_suite(args.plant, controllers, scenario=args.scenario, criteria=args.criteria,
+                    n_levels=args.levels, repetitions=args.repetitions,
+                    pulse_max=args.pulse_max, seed=args.seed, t_final=args.t_final,
+                    dt=args.dt, progress=bar)
+    wall = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scores = res.scores()
+    runs = res.runs.copy()
+    for col in runs.columns:
+        if runs[col].dtype == object and all(isinstance(v, str) or v is None
+                                             for v in runs[col]):
+            runs[col] = runs[col].astype("string")
+    tmp = out / f"runs.parquet.tmp{os.getpid()}"
+    runs.to_parquet(tmp, index=False)
+    os.replace(tmp, out / "runs.parquet")
+    import pandas as pd
+
+    pd.DataFrame(scores).to_csv(out / "scores.csv", index=False)
+    res.level_table().to_csv(out / "levels.csv", index=False)
+    (out / "robustness.json").write_text(dumps({**res.config, "scores": scores,
+                                                "criteria_detail": [
+                                                    {"name": c.name,
+                                                     "description": c.description,
+                                                     "level": c.level_label,
+                                                     "levels": list(c.levels),
+                                                     "repetitions": c.repetitions}
+                                                    for c in res.criteria],
+                                                "wall_s": wall}, indent=2))
+    plot_suite(res, out / "robustness.png", out / "robustness_levels.png")
+    crit = [c.name for c in res.criteria] + ["overall"]
+    by = {(r["criterion"], r["controller"]): r for r in scores}
+    rows = [[c, str(by[(c, controllers[0])]["runs"]),
+             *(f"{100 * by[(c, n)]['score']:.1f} %" for n in controllers)] for c in crit]
+    print(_align(["criterion", "runs", *controllers], rows))
+    print(f"success: {SUCCESS}")
+    print(f"wrote {out}/scores.csv, levels.csv, runs.parquet, robustness.json, robustness.png, "
+          f"robustness_levels.png ({wall:.1f} s)")
     return 0
 
 
@@ -727,6 +781,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="random disturbance: amplitude of F_d = A sin(omega t) uniform in "
                          "[LOW, HIGH] times the plant's disturbance scale (m g l), replacing "
                          "the scenario's")
+    mc.add_argument("--no-early-exit", action="store_true",
+                    help="run every run to the horizon (default: stop once settled; a "
+                         "diverged run always stops)")
     mc.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the chunks on this Dask distributed scheduler (e.g. "
                          "tcp://10.0.0.1:8786) instead of here; this process writes them")
@@ -743,6 +800,34 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--controller", default=None, help="which controller's row")
     rr.add_argument("--level", type=float, default=None, help="which uncertainty level")
     rr.set_defaults(func=cmd_rerun)
+
+    rb = sub.add_parser("robustness", help="the robustness suite: each parameter alone, the "
+                        "initial angle and pulses on the pendulum at 21 levels; a score per "
+                        "criterion")
+    rb.add_argument("--plant", default="qube-servo-2", choices=plant_names())
+    rb.add_argument("--controller", action="append", metavar="NAME",
+                    help="controller name or .toml design, repeatable (default: tuned, lqr)")
+    rb.add_argument("--scenario", default="near-upright",
+                    help="the initial state of every criterion but initial-angle (default: "
+                         "%(default)s; the suite runs on the nominal plant)")
+    rb.add_argument("--criteria", nargs="+", default=None, metavar="NAME",
+                    help="criterion groups (default: all: parameters, initial-angle, pulses)")
+    rb.add_argument("--levels", type=_number_arg("--levels", int, lambda v: v >= 2, ">= 2"),
+                    default=21, help="levels per criterion (default: %(default)s)")
+    rb.add_argument("--repetitions", type=_positive_int("--repetitions"), default=5,
+                    help="random draws per level of a random criterion (default: %(default)s)")
+    rb.add_argument("--pulse-max", type=_number_arg("--pulse-max", float,
+                                                    lambda v: math.isfinite(v) and v >= 0,
+                                                    "finite and >= 0"), default=3.0,
+                    help="largest pulse peak, in m g l (default: %(default)g)")
+    rb.add_argument("--seed", type=_seed_arg(), default=0)
+    rb.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
+    rb.add_argument("--t-final", type=_positive_float("--t-final"), default=10.0,
+                    help="horizon of every run, s (default: %(default)g)")
+    rb.add_argument("--out", default="results/robustness",
+                    help="output folder (default: %(default)s)")
+    rb.add_argument("--quiet", action="store_true", help="no progress lines")
+    rb.set_defaults(func=cmd_robustness)
 
     ro = sub.add_parser("roa", help="region of attraction: a grid over two initial "
                         "coordinates, a heat map per controller")

@@ -10,7 +10,9 @@ is always built on the nominal plant, and every controller sees the same draws (
 comparison).
 
 Success means the run settled within the horizon (every position inside its band, held for
-the observer's hold, 1 s by default). A run stops early once settled or diverged.
+the observer's hold, 1 s by default). A run stops early once settled or diverged
+(``early_exit``; without it a settled run goes on to the horizon and its residuals are
+measured).
 
 Storage: ``DIR/runs/`` holds one Parquet file per (level, controller, chunk), each row one
 run with its run id, seed, spawn key, every factor, the initial state, the controller and
@@ -67,6 +69,7 @@ class MonteCarloSpec:
     chunk: int = 250
     x0_spread: tuple = ()
     disturbance_range: tuple | None = None
+    early_exit: bool = True
 
     def __post_init__(self) -> None:
         entry = plant_entry(self.plant)
@@ -110,7 +113,8 @@ class MonteCarloSpec:
                 "distribution": self.distribution, "t_final": self.t_final, "dt": self.dt,
                 "chunk": self.chunk, "x0_spread": list(self.x0_spread),
                 "disturbance_range": (None if self.disturbance_range is None
-                                      else list(self.disturbance_range))}
+                                      else list(self.disturbance_range)),
+                "early_exit": self.early_exit}
 
     @classmethod
     def from_dict(cls, d: dict) -> MonteCarloSpec:
@@ -196,8 +200,8 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     amps = rel * scale if spec.disturbance_range is not None else np.full(ids.size, base_amp)
     dists = [SineDisturbance(float(a), sc.omega) for a in amps]
     name, ctrl = spec.controllers[ci], ctrls[ci]
-    table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt, stop_on_settle=True,
-                     disturbance=dists, seeds=spec.seed)
+    table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt,
+                     stop_on_settle=spec.early_exit, disturbance=dists, seeds=spec.seed)
     df = table.to_pandas()
     df["run_id"] = ids
     df["spawn_key"] = ids

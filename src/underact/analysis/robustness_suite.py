@@ -1,0 +1,358 @@
+"""The robustness suite: each criterion at many levels, a score per criterion and overall.
+
+The idea of the DFKI double-pendulum benchmark's robustness test (``leaderboard/*/
+robustness_v2``), on our plants, seeded and with every run stored. A *criterion* is one
+entry of :data:`CRITERIA`: a name, its levels, its repetitions, and a function that makes
+one run's setup (plant, initial state, disturbance, loop elements) from a level and a random
+generator. The built-in criteria:
+
+- ``param:<field>``, one per uncertain parameter of the plant type: that parameter alone
+  times each of 21 factors over 0.75-1.25, every other parameter nominal;
+- ``initial-angle``: the unactuated angle's initial value at 21 levels from 0 to 0.9 pi/2
+  (0 to 81 degrees, inside the normal form's domain), the other coordinates at rest;
+- ``pulses``: three Gaussian pulses on the unactuated coordinate per run, widths (standard
+  deviations) uniform in 0.05-0.1 s, centres uniform in [1 s, t_final - 4 s], random signs,
+  peak amplitude at 21 levels from 0 to ``pulse_max`` times m g l (the plant's
+  disturbance scale); ``repetitions`` draws per level.
+
+Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
+own perturbation and disturbance are not used), the controller built on the nominal plant.
+**Success** is the same for every controller and criterion: the run *settled* (every
+position coordinate within 1e-3 of zero from its settling time to the end of the run, for
+at least 1 s) within the horizon, with no divergence. Pulse runs run to the horizon, so a
+run settled before a pulse and knocked out by it counts as not settled. A criterion's
+score is its fraction of successful runs; the overall score is the mean of the criteria's.
+
+A criterion of your own is one call: ``register_criterion(name, factory)``, where
+``factory(ctx)`` returns a :class:`Criterion` (or a list of them) for a
+:class:`SuiteContext`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._version import __version__
+from ..controllers.files import make_controller
+from ..disturbances.pulses import GaussianPulses
+from ..errors import ConfigError
+from ..normal_forms.shape_variable import DOMAIN_LIMIT
+from ..registry import plant_entry, plant_for
+from ..simulation.simulate import simulate
+from .tune import wilson_interval
+
+__all__ = ["SuiteContext", "RunSetup", "Criterion", "CRITERIA", "register_criterion",
+           "criterion_names", "build_criteria", "run_suite", "SuiteResult", "plot_suite",
+           "SUCCESS"]
+
+SUCCESS = ("settled: every position within 1e-3 of zero from the settling time to the end "
+           "of the run, for at least 1 s, within the horizon, without divergence")
+
+
+@dataclass(frozen=True)
+class SuiteContext:
+    """What a criterion may know: the plant entry's nominal parameters and model, the base
+    initial state, the horizon and the suite's options."""
+
+    plant: str
+    nominal: object
+    model: object
+    x0: tuple
+    t_final: float
+    n_levels: int = 21
+    repetitions: int = 5
+    pulse_max: float = 3.0
+
+    @property
+    def unactuated(self) -> int:
+        """Index of the unactuated angle in the state."""
+        return self.model.normal_form().unactuated
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """One run of a criterion: the true plant, the initial state, the disturbance (or None),
+    the elements after the controller's own, and whether it may stop once settled."""
+
+    plant: object
+    x0: tuple
+    disturbance: object = None
+    elements: tuple = ()
+    stop_on_settle: bool = True
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """A criterion: ``levels`` (values of ``level_label``), ``repetitions`` per level (1 for
+    a deterministic one) and ``setup(level, rng) -> RunSetup``. Every run of a criterion
+    must use the same part types (one compiled kernel)."""
+
+    name: str
+    description: str
+    level_label: str
+    levels: tuple
+    repetitions: int
+    setup: Callable = field(repr=False)
+
+
+CRITERIA: dict[str, Callable] = {}
+
+
+def register_criterion(name: str, factory: Callable) -> None:
+    """Add a criterion: ``factory(ctx: SuiteContext)`` returns a Criterion or a list."""
+    if name in CRITERIA:
+        raise ConfigError(f"criterion: {name!r} is registered already")
+    CRITERIA[name] = factory
+
+
+def criterion_names() -> tuple[str, ...]:
+    """The registered criteria, in registration order."""
+    return tuple(CRITERIA)
+
+
+# --- the built-in criteria ----------------------------------------------------------------------
+def _parameter_criteria(ctx: SuiteContext) -> list[Criterion]:
+    levels = tuple(np.linspace(0.75, 1.25, ctx.n_levels).tolist())
+    out = []
+    for f in ctx.model.uncertain_fields:
+        def setup(level, rng, f=f):
+            return RunSetup(plant=ctx.nominal.perturbed(**{f: level}), x0=ctx.x0)
+        out.append(Criterion(f"param:{f}", f"{f} alone times a factor in 0.75-1.25",
+                             f"factor on {f}", levels, 1, setup))
+    return out
+
+
+def _initial_angle(ctx: SuiteContext) -> Criterion:
+    iu = ctx.unactuated
+    name = ctx.model.state_names[iu]
+    levels = tuple(np.linspace(0.0, 0.9 * DOMAIN_LIMIT, ctx.n_levels).tolist())
+
+    def setup(level, rng):
+        x0 = [0.0] * len(ctx.x0)
+        x0[iu] = level
+        return RunSetup(plant=ctx.nominal, x0=tuple(x0))
+    return Criterion("initial-angle", f"{name}(0) from 0 to 0.9 pi/2, everything else at rest",
+                     f"{name}(0) (rad)", levels, 1, setup)
+
+
+def _pulses(ctx: SuiteContext) -> Criterion:
+    scale = float(ctx.nominal.disturbance_scale)
+    levels = tuple(np.linspace(0.0, ctx.pulse_max, ctx.n_levels).tolist())
+    last = ctx.t_final - 4.0
+    if last < 1.0:
+        raise ConfigError(f"t-final: the pulse criterion needs a horizon >= 5 s (pulses in "
+                          f"[1 s, t_final - 4 s]), got {ctx.t_final:g}")
+
+    def setup(level, rng):
+        c = rng.uniform(1.0, last, size=3)
+        s = rng.uniform(0.05, 0.1, size=3)
+        sign = rng.choice([-1.0, 1.0], size=3)
+        pulses = tuple((float(level * scale * g), float(ci), float(si))
+                       for g, ci, si in zip(sign, c, s, strict=True))
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, disturbance=GaussianPulses(pulses),
+                        stop_on_settle=False)
+    return Criterion("pulses", "3 Gaussian pulses on the pendulum, widths 0.05-0.1 s, random "
+                     "signs and times", "pulse peak (m g l)", levels, ctx.repetitions, setup)
+
+
+register_criterion("parameters", _parameter_criteria)
+register_criterion("initial-angle", _initial_angle)
+register_criterion("pulses", _pulses)
+
+
+def build_criteria(ctx: SuiteContext, names=None) -> list[Criterion]:
+    """The criteria of the registered groups ``names`` (default: all), expanded."""
+    names = list(CRITERIA) if names is None else list(names)
+    out: list[Criterion] = []
+    for n in names:
+        if n not in CRITERIA:
+            raise ConfigError(f"--criteria: unknown {n!r}; known: {', '.join(CRITERIA)}")
+        made = CRITERIA[n](ctx)
+        out.extend(made if isinstance(made, list) else [made])
+    return out
+
+
+# --- running ------------------------------------------------------------------------------------
+@dataclass
+class SuiteResult:
+    """Every run (a DataFrame, one row each) and the scores derived from it."""
+
+    runs: object  # pandas.DataFrame
+    controllers: tuple
+    criteria: tuple  # of Criterion
+    config: dict
+
+    def scores(self) -> list[dict]:
+        """Per (criterion, controller): runs, successes, score with its Wilson 95 % interval;
+        then per controller the overall score (mean of its criteria's scores)."""
+        rows = []
+        g = self.runs.groupby(["criterion", "controller"], sort=False)["settled"]
+        counts = {k: (int(v.sum()), int(v.size)) for k, v in g}
+        for c in self.criteria:
+            for name in self.controllers:
+                k, n = counts[(c.name, name)]
+                lo, hi = wilson_interval(k, n)
+                rows.append({"criterion": c.name, "controller": name, "runs": n,
+                             "settled": k, "score": k / n, "wilson_low": lo,
+                             "wilson_high": hi})
+        for name in self.controllers:
+            s = [r["score"] for r in rows if r["controller"] == name]
+            rows.append({"criterion": "overall", "controller": name,
+                         "runs": int(sum(counts[(c.name, name)][1] for c in self.criteria)),
+                         "settled": int(sum(counts[(c.name, name)][0] for c in self.criteria)),
+                         "score": float(np.mean(s)), "wilson_low": None, "wilson_high": None})
+        return rows
+
+    def level_table(self):
+        """Per (criterion, level, controller): the fraction of runs that settled."""
+        df = self.runs
+        return (df.groupby(["criterion", "level", "controller"], sort=False)["settled"]
+                .mean().rename("success").reset_index())
+
+
+def _rng(seed: int, criterion: str, i_level: int, rep: int) -> np.random.Generator:
+    """A run's generator: from the seed, the criterion's name, the level index and the
+    repetition, so adding a criterion or a level count changes no other criterion's draws."""
+    key = zlib.crc32(criterion.encode())
+    return np.random.default_rng(np.random.SeedSequence([seed, key, i_level, rep]))
+
+
+def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criteria=None,
+              n_levels: int = 21, repetitions: int = 5, pulse_max: float = 3.0,
+              seed: int = 0, t_final: float = 10.0, dt: float = 1e-4,
+              progress=None) -> SuiteResult:
+    """Run every criterion at every level for every controller (the same setups for every
+    controller: a paired comparison). ``progress``: a RunProgress or None."""
+    import pandas as pd
+
+    if not controllers:
+        raise ConfigError("controller: give at least one controller")
+    if not (isinstance(n_levels, int) and n_levels >= 2):
+        raise ConfigError(f"levels: must be an integer >= 2, got {n_levels!r}")
+    if not (isinstance(repetitions, int) and repetitions >= 1):
+        raise ConfigError(f"repetitions: must be an integer >= 1, got {repetitions!r}")
+    if not (math.isfinite(pulse_max) and pulse_max >= 0):
+        raise ConfigError(f"pulse-max: must be finite and >= 0, got {pulse_max!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ConfigError(f"seed: must be an integer >= 0, got {seed!r}")
+    entry = plant_entry(plant)
+    sc = entry.scenario(scenario)
+    nominal = entry.params()
+    model = plant_for(nominal)
+    ctrls = [make_controller(c, plant, nominal) for c in controllers]
+    ctx = SuiteContext(plant, nominal, model, tuple(sc.x0), float(t_final), n_levels,
+                       repetitions, float(pulse_max))
+    crits = build_criteria(ctx, criteria)
+    setups = {}
+    for c in crits:
+        lst = []
+        for i, lv in enumerate(c.levels):
+            for r in range(c.repetitions):
+                lst.append((i, float(lv), r, c.setup(lv, _rng(seed, c.name, i, r))))
+        setups[c.name] = lst
+    total = len(ctrls) * sum(len(v) for v in setups.values())
+    if progress:
+        progress.start(total)
+    frames = []
+    for c in crits:
+        lst = setups[c.name]
+        stop = {s.stop_on_settle for _, _, _, s in lst}
+        elements = {s.elements for _, _, _, s in lst}
+        for what, vals in (("stop_on_settle", stop), ("loop elements", elements)):
+            if len(vals) != 1:
+                raise ConfigError(f"criterion {c.name}: its runs disagree on {what} (every "
+                                  f"run of a criterion shares one kernel)")
+        stop_flag, elems = stop.pop(), elements.pop()
+        dist = [s.disturbance for _, _, _, s in lst]
+        dist = None if all(d is None for d in dist) else dist
+        plants = [s.plant for _, _, _, s in lst]
+        x0s = np.array([s.x0 for _, _, _, s in lst], float)
+        for name, ctrl in zip(controllers, ctrls, strict=True):
+            table = simulate(plants, ctrl, x0s, elements=elems, disturbance=dist,
+                             t_final=t_final, dt=dt, stop_on_settle=stop_flag, seeds=seed)
+            df = table.to_pandas()
+            df["criterion"] = c.name
+            df["level_index"] = [i for i, _, _, _ in lst]
+            df["level"] = [lv for _, lv, _, _ in lst]
+            df["repetition"] = [r for _, _, r, _ in lst]
+            df["controller"] = name
+            df["x0"] = [list(map(float, s.x0)) for _, _, _, s in lst]
+            df["run_config"] = [json.dumps(cfg) for cfg in table.configs]  # re-runnable
+            frames.append(df)
+            if progress:
+                progress.advance(len(lst), f"{c.name}, {name}")
+    if progress:
+        progress.finish()
+    runs = pd.concat(frames, ignore_index=True)
+    config = {"version": __version__, "plant": plant, "scenario": scenario,
+              "controllers": list(controllers), "criteria": [c.name for c in crits],
+              "levels": n_levels, "repetitions": repetitions, "pulse_max_mgl": pulse_max,
+              "seed": seed, "t_final": t_final, "dt": dt, "success": SUCCESS,
+              "base": "nominal plant, scenario's initial state, no scenario disturbance"}
+    return SuiteResult(runs, tuple(controllers), tuple(crits), config)
+
+
+def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
+    """A bar chart of the scores (criteria side by side, one bar per controller, Wilson 95 %
+    bars) and a grid of success against level, one panel per criterion."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scores = result.scores()
+    crit = [c.name for c in result.criteria] + ["overall"]
+    names = result.controllers
+    width = 0.8 / len(names)
+    fig, ax = plt.subplots(figsize=(min(14.0, max(7.0, 0.3 * len(crit) * len(names) + 2)), 4.0))
+    for j, name in enumerate(names):
+        rows = {r["criterion"]: r for r in scores if r["controller"] == name}
+        x = np.arange(len(crit)) + (j - (len(names) - 1) / 2) * width
+        y = np.array([rows[c]["score"] for c in crit])
+        lo = np.array([y[i] - rows[c]["wilson_low"] if rows[c]["wilson_low"] is not None
+                       else 0.0 for i, c in enumerate(crit)])
+        hi = np.array([rows[c]["wilson_high"] - y[i] if rows[c]["wilson_high"] is not None
+                       else 0.0 for i, c in enumerate(crit)])
+        ax.bar(x, 100 * y, width, yerr=100 * np.vstack([lo, hi]), capsize=2, color=f"C{j}",
+               label=name)
+    ax.set_xticks(np.arange(len(crit)), crit, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("runs settled (%)")
+    ax.set_ylim(0, 105)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, ncol=len(names))
+    ax.set_title(f"robustness suite on {result.config['plant']} (overall: mean of the "
+                 f"criteria)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path_scores, dpi=120)
+    plt.close(fig)
+
+    lv = result.level_table()
+    n = len(result.criteria)
+    ncol = min(4, n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
+    for k, c in enumerate(result.criteria):
+        ax = axes[k // ncol][k % ncol]
+        for j, name in enumerate(names):
+            d = lv[(lv["criterion"] == c.name) & (lv["controller"] == name)]
+            ax.plot(d["level"], 100 * d["success"], marker="o", ms=3, color=f"C{j}",
+                    label=name)
+        ax.set_title(c.name, fontsize=9)
+        ax.set_xlabel(c.level_label, fontsize=8)
+        ax.set_ylim(-5, 105)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        if k % ncol == 0:
+            ax.set_ylabel("settled (%)", fontsize=8)
+    for k in range(n, nrow * ncol):
+        axes[k // ncol][k % ncol].set_visible(False)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path_levels, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,162 @@
+"""The robustness suite: criteria as entries, paired draws, scores, and the pulse part."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import underact as ua
+from underact.analysis import robustness_suite as rs
+from underact.analysis.tune import wilson_interval
+from underact.cli import main
+from underact.disturbances.pulses import GaussianPulses, _force
+from underact.errors import ConfigError
+
+
+def test_pulses_compiled_force_is_the_gaussian_sum():
+    d = GaussianPulses(((0.3, 1.0, 0.05), (-0.2, 1.2, 0.1)))
+    p = d.packed()
+    t = np.linspace(0.0, 2.5, 501)
+    by_hand = (0.3 * np.exp(-(t - 1.0) ** 2 / (2 * 0.05**2))
+               - 0.2 * np.exp(-(t - 1.2) ** 2 / (2 * 0.1**2)))
+    compiled = np.array([_force(ti, p) for ti in t])
+    np.testing.assert_allclose(compiled, by_hand, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(d(t), by_hand, rtol=0, atol=1e-15)
+    # the impulse of one pulse: a s sqrt(2 pi)
+    tt = np.linspace(0.0, 2.0, 40001)
+    one = GaussianPulses(((0.3, 1.0, 0.05),))
+    imp = np.trapezoid([_force(ti, one.packed()) for ti in tt], tt)
+    assert imp == pytest.approx(0.3 * 0.05 * math.sqrt(2 * math.pi), rel=1e-9)
+    assert GaussianPulses.from_dict(json.loads(json.dumps(d.to_dict()))) == d
+    with pytest.raises(ConfigError, match=r"pulses\[1\]\.width_s"):
+        GaussianPulses(((0.1, 1.0, 0.05), (0.1, 1.0, 0.0)))
+    with pytest.raises(ConfigError, match=r"pulses\[0\]"):
+        GaussianPulses(((0.1, 1.0),))
+
+
+def test_a_pulse_pushes_the_pendulum_by_its_impulse():
+    """Unforced pendulum at rest upright (an equilibrium): a short pulse leaves the momentum
+    conjugate to phi equal to the impulse (gravity's torque over so short a time adds about
+    0.4 % of it)."""
+    nom = ua.plant_params("qube-servo-2")
+    a, c, s = 1e-3, 0.006, 0.001
+    t = ua.simulate([nom], None, np.zeros(4), disturbance=[GaussianPulses(((a, c, s),))],
+                    t_final=0.012, dt=1e-6).run(0)
+    x = t.x[-1]
+    from underact.registry import plant_for
+
+    mom = plant_for(nom).mass_matrix(x) @ x[[1, 3]]
+    assert mom[1] == pytest.approx(a * s * math.sqrt(2 * math.pi), rel=1e-2)
+    assert abs(mom[0]) < 1e-3 * abs(mom[1])
+
+
+@pytest.fixture(scope="module")
+def small():
+    return rs.run_suite("qube-servo-2", ["tuned", "backstepping"], n_levels=3, repetitions=2,
+                        t_final=6.0, seed=4)
+
+
+def test_suite_runs_every_criterion_on_paired_setups(small):
+    df = small.runs
+    nom = ua.plant_params("qube-servo-2")
+    names = [c.name for c in small.criteria]
+    assert names == [f"param:{f}" for f in ("m", "l", "J", "L", "I")] + ["initial-angle",
+                                                                          "pulses"]
+    counts = df.groupby(["criterion", "controller"]).size()
+    assert counts[("pulses", "tuned")] == 6 and counts[("param:m", "tuned")] == 3
+    # one parameter moves, every other stays nominal
+    row = df[(df.criterion == "param:L") & (df.level_index == 0)].iloc[0]
+    plant = json.loads(row["run_config"])["plant"]
+    assert plant["L"] == pytest.approx(0.75 * nom.L, rel=1e-15)
+    assert plant["m"] == nom.m and plant["l"] == nom.l
+    # the initial-angle criterion sets phi(0), everything else at rest
+    ia = df[(df.criterion == "initial-angle")]
+    assert [x[2] for x in ia["x0"]][:3] == pytest.approx([0.0, 0.45 * math.pi / 2,
+                                                          0.9 * math.pi / 2])
+    # both controllers saw the same pulses
+    dist = df[df.criterion == "pulses"].groupby("controller")["run_config"].apply(
+        lambda v: [json.loads(c)["disturbance"] for c in v])
+    assert dist["tuned"] == dist["backstepping"]
+    peaks = [max(abs(p[0]) for p in d["pulses"]) for d in dist["tuned"]]
+    scale = nom.disturbance_scale
+    assert peaks == pytest.approx([0, 0, 1.5 * scale, 1.5 * scale, 3 * scale, 3 * scale])
+
+
+def test_scores_are_the_settled_fractions(small):
+    sc = small.scores()
+    df = small.runs
+    for r in sc:
+        if r["criterion"] == "overall":
+            mine = [q["score"] for q in sc if q["controller"] == r["controller"]
+                    and q["criterion"] != "overall"]
+            assert r["score"] == pytest.approx(np.mean(mine))
+            continue
+        g = df[(df.criterion == r["criterion"]) & (df.controller == r["controller"])]
+        assert r["score"] == g["settled"].mean()
+        assert (r["wilson_low"], r["wilson_high"]) == pytest.approx(
+            wilson_interval(int(g["settled"].sum()), len(g)))
+    # the large-angle starts separate them: backstepping leaves the domain from 81 degrees
+    ia = {r["controller"]: r["score"] for r in sc if r["criterion"] == "initial-angle"}
+    assert ia["tuned"] > ia["backstepping"]
+
+
+def test_same_seed_same_runs_other_seed_other_pulses(small):
+    again = rs.run_suite("qube-servo-2", ["tuned"], criteria=["pulses"], n_levels=3,
+                         repetitions=2, t_final=6.0, seed=4)
+    mine = small.runs[(small.runs.criterion == "pulses") & (small.runs.controller == "tuned")]
+    pd.testing.assert_series_equal(mine["run_config"].reset_index(drop=True),
+                                   again.runs["run_config"].reset_index(drop=True))
+    other = rs.run_suite("qube-servo-2", ["tuned"], criteria=["pulses"], n_levels=3,
+                         repetitions=2, t_final=6.0, seed=5)
+    assert list(other.runs["run_config"]) != list(again.runs["run_config"])
+
+
+def test_a_criterion_is_one_entry():
+    """A criterion of one's own: a registered factory; it runs beside the others."""
+    def heavier_arm(ctx):
+        def setup(level, rng):
+            return rs.RunSetup(plant=ctx.nominal.perturbed(I=level), x0=ctx.x0)
+        return rs.Criterion("heavy-arm", "arm inertia up to 3x", "factor on I", (1.0, 3.0), 1,
+                            setup)
+
+    rs.register_criterion("heavy-arm", heavier_arm)
+    try:
+        r = rs.run_suite("qube-servo-2", ["lqr"], criteria=["heavy-arm"], n_levels=2,
+                         t_final=4.0)
+        assert list(r.runs["criterion"]) == ["heavy-arm"] * 2
+        with pytest.raises(ConfigError, match="registered already"):
+            rs.register_criterion("heavy-arm", heavier_arm)
+    finally:
+        del rs.CRITERIA["heavy-arm"]
+
+
+def test_cli_writes_table_and_figures(tmp_path, capsys):
+    out = tmp_path / "rb"
+    assert main(["robustness", "--controller", "lqr", "--criteria", "initial-angle", "pulses",
+                 "--levels", "2", "--repetitions", "1", "--t-final", "5", "--quiet", "--out",
+                 str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "overall" in text and "success: settled" in text
+    sc = pd.read_csv(out / "scores.csv")
+    assert set(sc["criterion"]) == {"initial-angle", "pulses", "overall"}
+    assert len(pd.read_parquet(out / "runs.parquet")) == 4
+    assert (out / "robustness.png").stat().st_size > 10_000
+    assert (out / "robustness_levels.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv,option", [
+    (["robustness", "--criteria", "wind"], "--criteria"),
+    (["robustness", "--levels", "1"], "--levels"),
+    (["robustness", "--t-final", "3"], "t-final"),
+    (["robustness", "--scenario", "upside-down"], "upside-down"),
+])
+def test_bad_input(tmp_path, capsys, argv, option):
+    out = tmp_path / "rb"
+    try:
+        rc = main([*argv, "--quiet", "--out", str(out)])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2 and option in capsys.readouterr().err
+    assert not out.exists()
