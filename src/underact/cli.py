@@ -535,7 +535,32 @@ def cmd_roa(args) -> int:
     for m in maps:
         print(f"{m.controller}: {100 * m.settled_fraction:.1f} % of {m.settled.size} starts "
               f"settled, {int(m.diverged.sum())} diverged")
-    print(f"wrote {out}/roa.png, roa.json ({time.perf_counter() - t0:.1f} s)")
+    written = "roa.png, roa.json"
+    if args.plants:
+        import numpy as np
+
+        from .analysis.roa import plot_roa_spread, roa_over_plants
+
+        spreads = roa_over_plants(args.plant, controllers, args.scenario, xa, ya,
+                                  n_plants=args.plants, uncertainty=args.uncertainty,
+                                  seed=args.seed, t_final=args.t_final, dt=args.dt)
+        plot_roa_spread(spreads, out / "roa_plants.png",
+                        title=f"{args.scenario} on {args.plant}, {args.plants} plants within "
+                              f"±{100 * args.uncertainty:g} %", units=units,
+                        boundary=boundary)
+        (out / "roa_plants.json").write_text(dumps({"version": __version__,
+                                                    "plant": args.plant,
+                                                    "scenario": args.scenario,
+                                                    "maps": [m.to_dict() for m in spreads]},
+                                                   indent=2))
+        for m in spreads:
+            pp = m.per_plant
+            print(f"{m.controller}: on {pp.size} plants within +-{100 * args.uncertainty:g} %: "
+                  f"{100 * m.robust_fraction:.1f} % of the grid settles on every plant; per "
+                  f"plant {100 * pp.min():.1f} % (min) {100 * np.median(pp):.1f} % (median) "
+                  f"{100 * pp.max():.1f} % (max)")
+        written += ", roa_plants.png, roa_plants.json"
+    print(f"wrote {out}/{written} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
 
@@ -840,6 +865,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="two axes, e.g. phi:-1.4:1.4:29 phi_dot:-10:10:29 (the default)")
     ro.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
     ro.add_argument("--t-final", type=_positive_float("--t-final"), default=None)
+    ro.add_argument("--plants", type=_positive_int("--plants"), default=None,
+                    help="repeat the grid on this many sampled plants (how the region shrinks "
+                         "with uncertainty)")
+    ro.add_argument("--uncertainty", type=_number_arg("--uncertainty", float,
+                                                      lambda v: 0 <= v < 1, "in [0, 1)"),
+                    default=0.2, help="spread of the sampled plants (default: %(default)g)")
+    ro.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the sampled plants")
     ro.add_argument("--out", default="results/roa", help="output folder (default: %(default)s)")
     ro.set_defaults(func=cmd_roa)
 

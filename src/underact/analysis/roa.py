@@ -20,7 +20,8 @@ from ..errors import ConfigError
 from ..registry import plant_entry, plant_for
 from ..simulation.simulate import simulate
 
-__all__ = ["GridAxis", "parse_axis", "RoaMap", "roa_map", "plot_roa"]
+__all__ = ["GridAxis", "parse_axis", "RoaMap", "roa_map", "plot_roa", "RoaSpread",
+           "roa_over_plants", "plot_roa_spread"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,23 @@ class RoaMap:
                                     for row in ts]}
 
 
+def _grid_starts(model, sc, x_axis: GridAxis, y_axis: GridAxis, plant: str):
+    names = list(model.state_names)
+    for ax in (x_axis, y_axis):
+        if ax.name not in names:
+            raise ConfigError(f"--grid: {ax.name!r} is not a state of {plant}; choose from "
+                              f"{', '.join(names)}")
+    if x_axis.name == y_axis.name:
+        raise ConfigError("--grid: the two axes must be different coordinates")
+    ix, iy = names.index(x_axis.name), names.index(y_axis.name)
+    X, Y = np.meshgrid(x_axis.values, y_axis.values)
+    x0 = np.tile(np.asarray(sc.x0, float), (X.size, 1))
+    x0[:, ix] = X.ravel()
+    x0[:, iy] = Y.ravel()
+    inside = np.asarray(model.normal_form().in_domain(x0), bool)
+    return X, x0, inside
+
+
 def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: GridAxis, *,
             t_final: float | None = None, dt: float = 1e-4) -> list[RoaMap]:
     """One map per controller over the grid ``x_axis`` x ``y_axis`` of initial states."""
@@ -94,21 +112,8 @@ def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: Gr
     nominal = entry.params()
     true = sc.true_params(nominal)
     model = plant_for(true)
-    names = list(model.state_names)
-    for ax in (x_axis, y_axis):
-        if ax.name not in names:
-            raise ConfigError(f"--grid: {ax.name!r} is not a state of {plant}; choose from "
-                              f"{', '.join(names)}")
-    if x_axis.name == y_axis.name:
-        raise ConfigError("--grid: the two axes must be different coordinates")
+    X, x0, inside = _grid_starts(model, sc, x_axis, y_axis, plant)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
-    ix, iy = names.index(x_axis.name), names.index(y_axis.name)
-    X, Y = np.meshgrid(x_axis.values, y_axis.values)
-    x0 = np.tile(np.asarray(sc.x0, float), (X.size, 1))
-    x0[:, ix] = X.ravel()
-    x0[:, iy] = Y.ravel()
-    nf = ctrls[0].normal_form if hasattr(ctrls[0], "normal_form") else model.normal_form()
-    inside = np.asarray(nf.in_domain(x0), bool)
     tf = t_final if t_final is not None else sc.t_final
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
     maps = []
@@ -129,6 +134,12 @@ def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: Gr
     return maps
 
 
+def _extent(xa, ya):
+    """imshow's extent with each cell centred on its grid value."""
+    dx, dy = (xa[-1] - xa[0]) / (xa.size - 1), (ya[-1] - ya[0]) / (ya.size - 1)
+    return (xa[0] - dx / 2, xa[-1] + dx / 2, ya[0] - dy / 2, ya[-1] + dy / 2)
+
+
 def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
              boundary: str | None = None) -> None:
     """Heat maps side by side: settling time where settled, red where diverged, grey where
@@ -146,7 +157,7 @@ def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
     im = None
     for ax, m in zip(axes[0], maps, strict=True):
         xa, ya = m.x_axis.values, m.y_axis.values
-        ext = (xa[0], xa[-1], ya[0], ya[-1])
+        ext = _extent(xa, ya)
         fail = np.where(m.diverged, 1.0, np.where(m.settled, np.nan, 0.0))
         ax.imshow(fail, origin="lower", extent=ext, aspect="auto", interpolation="nearest",
                   cmap=ListedColormap(["0.75", "tab:red"]), vmin=0, vmax=1)
@@ -163,6 +174,121 @@ def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
         ax.set_ylabel(f"{m.y_axis.name}(0) ({units.get(m.y_axis.name, '')})")
     fig.colorbar(im, ax=axes[0].tolist(), label="settling time (s); red: diverged, "
                  "grey: neither")
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+@dataclass(frozen=True)
+class RoaSpread:
+    """The grid over sampled plants for one controller: at each point the fraction of the
+    plants from which the run settled, and each plant's settled fraction of the grid."""
+
+    controller: str
+    x_axis: GridAxis
+    y_axis: GridAxis
+    fraction: np.ndarray  # (ny, nx): fraction of the plants that settled from this start
+    per_plant: np.ndarray  # (n_plants,): settled fraction of the grid on each plant
+    outside: np.ndarray  # (ny, nx) bool
+    uncertainty: float
+    seed: int
+
+    @property
+    def robust_fraction(self) -> float:
+        """Fraction of the grid that settled on every sampled plant."""
+        return float(np.mean(self.fraction == 1.0))
+
+    def to_dict(self) -> dict:
+        """Plain values: the axes, the fractions, and the per-plant settled fractions."""
+        return {"controller": self.controller, "uncertainty": self.uncertainty,
+                "seed": self.seed, "plants": int(self.per_plant.size),
+                "x": {"name": self.x_axis.name, "values": self.x_axis.values.tolist()},
+                "y": {"name": self.y_axis.name, "values": self.y_axis.values.tolist()},
+                "robust_fraction": self.robust_fraction,
+                "per_plant_settled_fraction": self.per_plant.tolist(),
+                "fraction_of_plants_settled": self.fraction.tolist(),
+                "outside_domain": self.outside.tolist()}
+
+
+def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
+                    y_axis: GridAxis, *, n_plants: int, uncertainty: float, seed: int = 0,
+                    t_final: float | None = None, dt: float = 1e-4) -> list[RoaSpread]:
+    """The grid repeated on ``n_plants`` plants drawn like the Monte Carlo study's (every
+    uncertain parameter uniform within +-``uncertainty``, run i from its own stream), the
+    scenario's disturbance on each, the controller built on the nominal plant."""
+    from ..registry import draw_factors
+
+    if not (isinstance(n_plants, int) and n_plants >= 1):
+        raise ConfigError(f"--plants: must be an integer >= 1, got {n_plants!r}")
+    if not (math.isfinite(uncertainty) and 0 <= uncertainty < 1):
+        raise ConfigError(f"--uncertainty: must lie in [0, 1), got {uncertainty!r}")
+    entry = plant_entry(plant)
+    sc = entry.scenario(scenario)
+    nominal = entry.params()
+    model = plant_for(nominal)
+    X, x0, inside = _grid_starts(model, sc, x_axis, y_axis, plant)
+    ctrls = [make_controller(c, plant, nominal) for c in controllers]
+    fields = tuple(model.uncertain_fields)
+    factors = draw_factors(fields, range(n_plants), level=uncertainty, seed=seed,
+                           n_total=n_plants)
+    plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True))) for f in factors]
+    tf = t_final if t_final is not None else sc.t_final
+    dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
+    idx = np.flatnonzero(inside)
+    out = []
+    for name, ctrl in zip(controllers, ctrls, strict=True):
+        settled = np.zeros((n_plants, X.size), bool)
+        if idx.size:
+            batch_plants = [p for p in plants for _ in range(idx.size)]
+            t = simulate(batch_plants, ctrl, np.tile(x0[idx], (n_plants, 1)), t_final=tf,
+                         dt=dt, stop_on_settle=True, disturbance=[dist] * len(batch_plants))
+            settled[:, idx] = np.asarray(t["settled"], bool).reshape(n_plants, idx.size)
+        out.append(RoaSpread(name, x_axis, y_axis, settled.mean(axis=0).reshape(X.shape),
+                             settled.mean(axis=1), ~inside.reshape(X.shape),
+                             float(uncertainty), int(seed)))
+    return out
+
+
+def plot_roa_spread(spreads: list[RoaSpread], path, *, title: str, units: dict,
+                    boundary: str | None = None) -> None:
+    """Per controller: the fraction of sampled plants that settle from each start (white:
+    none, dark: all), the region that settles on every plant outlined."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = len(spreads)
+    fig, axes = plt.subplots(1, k, figsize=(4.6 * k + 1.2, 4.2), squeeze=False,
+                             layout="constrained")
+    im = None
+    for ax, m in zip(axes[0], spreads, strict=True):
+        xa, ya = m.x_axis.values, m.y_axis.values
+        ext = _extent(xa, ya)
+        im = ax.imshow(100 * m.fraction, origin="lower", extent=ext, aspect="auto",
+                       interpolation="nearest", cmap="Blues", vmin=0, vmax=100)
+        if np.any(m.fraction == 1.0) and not np.all(m.fraction == 1.0):
+            # the outline along the cells' edges: the mask sampled finely, nearest cell
+            def fine(v):
+                d = (v[-1] - v[0]) / (v.size - 1)
+                f = np.linspace(v[0] - d / 2, v[-1] + d / 2, 12 * v.size)
+                return f, np.clip(np.rint((f - v[0]) / d).astype(int), 0, v.size - 1)
+            (fx, ix), (fy, iy) = fine(xa), fine(ya)
+            mask = (m.fraction == 1.0).astype(float)[np.ix_(iy, ix)]
+            ax.contour(fx, fy, mask, levels=[0.5], colors="k", linewidths=1.2)
+        for line, axis in ((ax.axvline, m.x_axis), (ax.axhline, m.y_axis)):
+            if axis.name == boundary:
+                for b in (-math.pi / 2, math.pi / 2):
+                    if axis.lo <= b <= axis.hi:
+                        line(b, color="k", ls="--", lw=1)
+        pp = m.per_plant
+        ax.set_title(f"{m.controller}: {100 * m.robust_fraction:.1f} % on all {pp.size} "
+                     f"plants\n(per plant {100 * pp.min():.0f}-{100 * pp.max():.0f} %)",
+                     fontsize=9)
+        ax.set_xlabel(f"{m.x_axis.name}(0) ({units.get(m.x_axis.name, '')})")
+        ax.set_ylabel(f"{m.y_axis.name}(0) ({units.get(m.y_axis.name, '')})")
+    fig.colorbar(im, ax=axes[0].tolist(), label="sampled plants that settle (%); black: "
+                 "settles on all")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=120)
     plt.close(fig)
