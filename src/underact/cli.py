@@ -847,7 +847,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="largest pulse peak, in m g l (default: %(default)g)")
     rb.add_argument("--seed", type=_seed_arg(), default=0)
     rb.add_argument("--dt", type=_positive_float("--dt"), default=1e-4)
-    rb.add_argument("--t-final", type=_positive_float("--t-final"), default=10.0,
+    rb.add_argument("--t-final", type=_positive_float("--t-final"), default=15.0,
                     help="horizon of every run, s (default: %(default)g)")
     rb.add_argument("--out", default="results/robustness",
                     help="output folder (default: %(default)s)")

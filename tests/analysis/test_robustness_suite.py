@@ -149,7 +149,7 @@ def test_cli_writes_table_and_figures(tmp_path, capsys):
 @pytest.mark.parametrize("argv,option", [
     (["robustness", "--criteria", "wind"], "--criteria"),
     (["robustness", "--levels", "1"], "--levels"),
-    (["robustness", "--t-final", "3"], "t-final"),
+    (["robustness", "--t-final", "1.5"], "t-final"),
     (["robustness", "--scenario", "upside-down"], "upside-down"),
 ])
 def test_bad_input(tmp_path, capsys, argv, option):

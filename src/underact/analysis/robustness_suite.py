@@ -16,7 +16,8 @@ generator. The built-in criteria:
   disturbance scale); ``repetitions`` draws per level.
 
 Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
-own perturbation and disturbance are not used), the controller built on the nominal plant.
+own perturbation and disturbance are not used), the controller built on the nominal plant,
+the horizon 15 s.
 **Success** is the same for every controller and criterion: the run *settled* (every
 position coordinate within 1e-3 of zero from its settling time to the end of the run, for
 at least 1 s) within the horizon, with no divergence. Pulse runs run to the horizon, so a
@@ -144,10 +145,10 @@ def _initial_angle(ctx: SuiteContext) -> Criterion:
 def _pulses(ctx: SuiteContext) -> Criterion:
     scale = float(ctx.nominal.disturbance_scale)
     levels = tuple(np.linspace(0.0, ctx.pulse_max, ctx.n_levels).tolist())
-    last = ctx.t_final - 4.0
+    last = ctx.t_final / 2  # the second half of the run is left to recover
     if last < 1.0:
-        raise ConfigError(f"t-final: the pulse criterion needs a horizon >= 5 s (pulses in "
-                          f"[1 s, t_final - 4 s]), got {ctx.t_final:g}")
+        raise ConfigError(f"t-final: the pulse criterion needs a horizon >= 2 s (pulses in "
+                          f"[1 s, t_final / 2]), got {ctx.t_final:g}")
 
     def setup(level, rng):
         c = rng.uniform(1.0, last, size=3)
@@ -225,7 +226,7 @@ def _rng(seed: int, criterion: str, i_level: int, rep: int) -> np.random.Generat
 
 def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criteria=None,
               n_levels: int = 21, repetitions: int = 5, pulse_max: float = 3.0,
-              seed: int = 0, t_final: float = 10.0, dt: float = 1e-4,
+              seed: int = 0, t_final: float = 15.0, dt: float = 1e-4,
               progress=None) -> SuiteResult:
     """Run every criterion at every level for every controller (the same setups for every
     controller: a paired comparison). ``progress``: a RunProgress or None."""
