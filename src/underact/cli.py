@@ -519,9 +519,14 @@ def cmd_roa(args) -> int:
         raise UnderactError(f"--grid: give two axes NAME:LO:HI:N, got {len(grid)}")
     xa, ya = (parse_axis(g) for g in grid)
     controllers = args.controller or ["tuned", "lqr"]
+    _check_controllers(controllers, args.plant)
+    from .progress import RunProgress
+
+    bar = RunProgress("roa", quiet=args.quiet)
+    bar.start(len(controllers) * xa.n * ya.n * (1 + (args.plants or 0)))
     t0 = time.perf_counter()
     maps = roa_map(args.plant, controllers, args.scenario, xa, ya, t_final=args.t_final,
-                   dt=args.dt)
+                   dt=args.dt, progress=bar)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     model = plant_for(entry.params())
@@ -543,7 +548,8 @@ def cmd_roa(args) -> int:
 
         spreads = roa_over_plants(args.plant, controllers, args.scenario, xa, ya,
                                   n_plants=args.plants, uncertainty=args.uncertainty,
-                                  seed=args.seed, t_final=args.t_final, dt=args.dt)
+                                  seed=args.seed, t_final=args.t_final, dt=args.dt,
+                                  progress=bar)
         plot_roa_spread(spreads, out / "roa_plants.png",
                         title=f"{args.scenario} on {args.plant}, {args.plants} plants within "
                               f"±{100 * args.uncertainty:g} %", units=units,
@@ -555,11 +561,12 @@ def cmd_roa(args) -> int:
                                                    indent=2))
         for m in spreads:
             pp = m.per_plant
-            print(f"{m.controller}: on {pp.size} plants within +-{100 * args.uncertainty:g} %: "
+            print(f"{m.controller}: on {pp.size} plants within ±{100 * args.uncertainty:g} %: "
                   f"{100 * m.robust_fraction:.1f} % of the grid settles on every plant; per "
                   f"plant {100 * pp.min():.1f} % (min) {100 * np.median(pp):.1f} % (median) "
                   f"{100 * pp.max():.1f} % (max)")
         written += ", roa_plants.png, roa_plants.json"
+    bar.finish()
     print(f"wrote {out}/{written} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
@@ -873,6 +880,7 @@ def build_parser() -> argparse.ArgumentParser:
                     default=0.2, help="spread of the sampled plants (default: %(default)g)")
     ro.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the sampled plants")
     ro.add_argument("--out", default="results/roa", help="output folder (default: %(default)s)")
+    ro.add_argument("--quiet", action="store_true", help="no progress lines")
     ro.set_defaults(func=cmd_roa)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "

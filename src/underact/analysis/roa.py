@@ -105,8 +105,9 @@ def _grid_starts(model, sc, x_axis: GridAxis, y_axis: GridAxis, plant: str):
 
 
 def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: GridAxis, *,
-            t_final: float | None = None, dt: float = 1e-4) -> list[RoaMap]:
-    """One map per controller over the grid ``x_axis`` x ``y_axis`` of initial states."""
+            t_final: float | None = None, dt: float = 1e-4, progress=None) -> list[RoaMap]:
+    """One map per controller over the grid ``x_axis`` x ``y_axis`` of initial states.
+    ``progress``: a RunProgress (advanced once per controller) or None."""
     entry = plant_entry(plant)
     sc = entry.scenario(scenario)
     nominal = entry.params()
@@ -129,6 +130,8 @@ def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: Gr
             settled[idx] = np.asarray(t["settled"], bool)
             diverged[idx] = np.asarray(t["diverged"], bool)
             ts[idx] = np.asarray(t["settling_time_s"], float)
+        if progress:
+            progress.advance(X.size, f"grid, {name}")
         maps.append(RoaMap(name, x_axis, y_axis, settled.reshape(shape),
                            diverged.reshape(shape), ts.reshape(shape), ~inside.reshape(shape)))
     return maps
@@ -212,7 +215,8 @@ class RoaSpread:
 
 def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
                     y_axis: GridAxis, *, n_plants: int, uncertainty: float, seed: int = 0,
-                    t_final: float | None = None, dt: float = 1e-4) -> list[RoaSpread]:
+                    t_final: float | None = None, dt: float = 1e-4,
+                    progress=None) -> list[RoaSpread]:
     """The grid repeated on ``n_plants`` plants drawn like the Monte Carlo study's (every
     uncertain parameter uniform within +-``uncertainty``, run i from its own stream), the
     scenario's disturbance on each, the controller built on the nominal plant."""
@@ -243,6 +247,8 @@ def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
             t = simulate(batch_plants, ctrl, np.tile(x0[idx], (n_plants, 1)), t_final=tf,
                          dt=dt, stop_on_settle=True, disturbance=[dist] * len(batch_plants))
             settled[:, idx] = np.asarray(t["settled"], bool).reshape(n_plants, idx.size)
+        if progress:
+            progress.advance(n_plants * X.size, f"{n_plants} plants, {name}")
         out.append(RoaSpread(name, x_axis, y_axis, settled.mean(axis=0).reshape(X.shape),
                              settled.mean(axis=1), ~inside.reshape(X.shape),
                              float(uncertainty), int(seed)))
