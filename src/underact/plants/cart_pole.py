@@ -221,6 +221,32 @@ class CartPole(ManipulatorPlant):
     lqr_x_max = (0.3, 1.0, 0.05, 2.0)
 
     # --- manipulator form ---------------------------------------------------------------------
+    def to_mjcf(self, eps: float = 1e-10) -> str:
+        """MJCF of the cart-pole: a slide joint x and a hinge theta about the horizontal axis
+        (positive theta moves the pole's centre of mass towards +x); the pole's centre of
+        mass at l along its length with inertias (J, J, eps J). The cart does not rotate,
+        so its rotational inertia (here M_c times 1 m^2) never enters. The timestep is the
+        placeholder ``__DT__``."""
+        p = self.params
+        return f"""<mujoco model="cart-pole">
+  <compiler angle="radian"/>
+  <option timestep="__DT__" integrator="RK4" gravity="0 0 {-p.g!r}"/>
+  <worldbody>
+    <body name="cart">
+      <joint name="x" type="slide" axis="1 0 0" damping="{p.B_eq!r}"/>
+      <inertial pos="0 0 0" mass="{p.M_c!r}" diaginertia="{p.M_c!r} {p.M_c!r} {p.M_c!r}"/>
+      <body name="pole">
+        <joint name="theta" type="hinge" axis="0 1 0" damping="{p.B_p!r}"/>
+        <inertial pos="0 0 {p.l!r}" mass="{p.m!r}" diaginertia="{p.J!r} {p.J!r} {eps * p.J!r}"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="force" joint="x" gear="1" ctrllimited="false"/>
+  </actuator>
+</mujoco>
+"""
+
     def mass_matrix(self, x) -> np.ndarray:
         """M(q), shape (..., 2, 2)."""
         p = self.params

@@ -259,6 +259,36 @@ class RotaryPendulum(ManipulatorPlant):
     # Bryson's-rule maxima (Bryson & Ho 1975) of the LQR baseline: rad, rad/s, rad, rad/s
     lqr_x_max = (0.25, 5.0, 0.05, 2.0)
 
+    def to_mjcf(self, eps: float = 1e-10) -> str:
+        """MJCF of the slender rigid pendulum (``model="rigid"`` only; the reduced model of
+        eq. 61 is not a rigid body). Joints theta (about the vertical motor axis) and phi
+        (about the arm, sign chosen so that M12 = +m l L cos(phi)); the arm's mass sits on
+        the motor axis with principal inertias (eps I, I, I), x along the arm; the
+        pendulum's centre of mass at l along its length, inertias (J, J, eps J). The
+        timestep is the placeholder ``__DT__``."""
+        p = self.params
+        if p.model != "rigid":
+            raise ConfigError(f"model: MuJoCo can only match the rigid body; give "
+                              f"model='rigid' (got {p.model!r}, the paper's eq. 61)")
+        return f"""<mujoco model="rotary-pendulum">
+  <compiler angle="radian"/>
+  <option timestep="__DT__" integrator="RK4" gravity="0 0 {-p.g!r}"/>
+  <worldbody>
+    <body name="arm">
+      <joint name="theta" type="hinge" axis="0 0 1" damping="{p.Dr!r}"/>
+      <inertial pos="0 0 0" mass="{p.m!r}" diaginertia="{eps * p.I!r} {p.I!r} {p.I!r}"/>
+      <body name="pendulum" pos="{p.L!r} 0 0">
+        <joint name="phi" type="hinge" axis="-1 0 0" damping="{p.Dp!r}"/>
+        <inertial pos="0 0 {p.l!r}" mass="{p.m!r}" diaginertia="{p.J!r} {p.J!r} {eps * p.J!r}"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="torque" joint="theta" gear="1" ctrllimited="false"/>
+  </actuator>
+</mujoco>
+"""
+
     def mass_matrix(self, x) -> np.ndarray:
         """M(q) of eq. (1)-(3), shape (..., 2, 2)."""
         p = self.params

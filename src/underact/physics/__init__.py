@@ -1,0 +1,1 @@
+"""Other physics engines to run our plants and controllers on (an independent check)."""

@@ -1,0 +1,158 @@
+"""MuJoCo as an independent physics engine: an MJCF model from a plant's own parameters, and
+runs of the unforced plant, a given input or any controller on it.
+
+A plant offers MuJoCo with a method ``to_mjcf(eps)`` that returns the MJCF text of its
+rigid-body model; the joints come in the plant's coordinate order (q_a, then q_u), the
+actuator drives q_a with gear 1 and no limit, and a disturbance F_d enters as
+``qfrc_applied`` on q_u. MuJoCo integrates with its RK4 at the run's step.
+
+MuJoCo refuses principal inertias that break the triangle inequality (A + B >= C) or fall
+below about 1e-15, so a slender link gets a tiny inertia ``eps * J`` about its length and a
+link whose inertia is given about one axis only gets ``eps * I`` about its length. With
+``eps = 1e-10`` the mass matrix matches the analytic one to about 1e-11 relative. Only a
+physical rigid body has a MuJoCo model: the rotary pendulum's ``reduced`` model (the
+paper's eq. 61) is not one, so it needs ``model="rigid"``.
+
+``mujoco`` is an optional dependency (``pip install underact[mujoco]``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..registry import plant_for
+
+__all__ = ["EPS", "mujoco_model", "mass_matrix", "simulate_mujoco", "MujocoRun"]
+
+EPS = 1e-10
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise ConfigError("physics: MuJoCo is not installed (pip install mujoco, or "
+                          "pip install underact[mujoco])") from exc
+    return mujoco
+
+
+def mujoco_model(params, *, dt: float = 1e-4, eps: float = EPS):
+    """The compiled ``mujoco.MjModel`` of a plant's parameters, stepping RK4 at ``dt``."""
+    mujoco = _mujoco()
+    plant = plant_for(params)
+    if not hasattr(plant, "to_mjcf"):
+        raise ConfigError(f"physics: the plant type {type(plant).__name__} has no MuJoCo "
+                          f"model (it defines no to_mjcf)")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt: must be finite and > 0, got {dt!r}")
+    xml = plant.to_mjcf(eps=eps).replace("__DT__", repr(float(dt)))
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def mass_matrix(params, q, *, eps: float = EPS) -> np.ndarray:
+    """MuJoCo's mass matrix (``mj_fullM``) at configuration ``q = (q_a, q_u)``."""
+    mujoco = _mujoco()
+    m = mujoco_model(params, eps=eps)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(q, float)
+    mujoco.mj_forward(m, d)
+    out = np.zeros((m.nv, m.nv))
+    try:  # MuJoCo >= 3.3 takes the data; earlier releases took the packed d.qM
+        mujoco.mj_fullM(m, d, out)
+    except TypeError:
+        mujoco.mj_fullM(m, out, d.qM)
+    return out
+
+
+class MujocoRun:
+    """A run on MuJoCo: times ``t`` (s), plant states ``x`` (n, 4), inputs ``u`` (n,), and
+    ``diverged`` with its time and reason (the normal form's domain or a non-finite state)."""
+
+    def __init__(self, t, x, u, diverged=False, divergence_time_s=math.nan, reason=None):
+        self.t, self.x, self.u = t, x, u
+        self.diverged, self.divergence_time_s, self.reason = diverged, divergence_time_s, reason
+
+
+def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=None,
+                    u=None, disturbance=None, save_every: int = 1,
+                    eps: float = EPS) -> MujocoRun:
+    """Run the plant on MuJoCo from ``x0 = [q_a, q_a', q_u, q_u']`` for ``t_final`` s.
+
+    The input is ``controller`` (any underact controller: its law is evaluated at the start
+    of every step and held over it, its own state integrated by RK4 with the plant state
+    held), or ``u(t)`` (a callable), or none. ``disturbance``: F_d(t) on q_u (any underact
+    disturbance, or a callable), held over each step. A controlled run stops when the state
+    leaves the controller's normal-form domain or stops being finite.
+    """
+    mujoco = _mujoco()
+    if controller is not None and u is not None:
+        raise ConfigError("simulate_mujoco: give a controller or u, not both")
+    x0 = np.asarray(x0, float)
+    if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+        raise ConfigError(f"x0: expected 4 finite values [q_a, q_a', q_u, q_u'], got {x0!r}")
+    n_steps = int(round(t_final / dt))
+    if n_steps < 1:
+        raise ConfigError(f"t_final: must be at least one step dt = {dt}, got {t_final!r}")
+    if not (isinstance(save_every, int) and save_every >= 1):
+        raise ConfigError(f"save_every: must be an integer >= 1, got {save_every!r}")
+    m = mujoco_model(params, dt=dt, eps=eps)
+    d = mujoco.MjData(m)
+    d.qpos[:] = x0[[0, 2]]
+    d.qvel[:] = x0[[1, 3]]
+    mujoco.mj_forward(m, d)
+    law = None
+    if controller is not None:
+        if getattr(controller, "elements", ()):
+            raise ConfigError("simulate_mujoco: loop elements are not supported on MuJoCo "
+                              "yet; give the bare controller")
+        law, to_normal = controller.hooks["law"], controller.normal_form.hooks["to_normal"]
+        p, nf_p = controller.packed(), controller.normal_form.packed()
+        z = np.empty(controller.normal_form.n)
+        scratch = np.empty(max(1, controller.scratch_size()))
+        w = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
+        dw = np.empty_like(w)
+        in_domain = controller.normal_form.hooks["in_domain"]
+
+        def call(t, x, wk):
+            to_normal(x, nf_p, z)
+            uk = law(t, x, z, np.ascontiguousarray(wk), p, dw, scratch)
+            return uk, dw.copy()
+    ts, xs, us = [], [], []
+    diverged, t_div, reason = False, math.nan, None
+    x = np.empty(4)
+
+    for k in range(n_steps + 1):
+        t = k * dt
+        x[0], x[1], x[2], x[3] = d.qpos[0], d.qvel[0], d.qpos[1], d.qvel[1]
+        if not np.all(np.isfinite(x)):
+            diverged, t_div, reason = True, t, "state not finite"
+            break
+        if law is not None and not in_domain(x, nf_p):
+            diverged, t_div, reason = True, t, "left the normal form's domain"
+            break
+        if law is not None:
+            uk, k1 = call(t, x, w)
+        elif u is not None:
+            uk = float(u(t))
+        else:
+            uk = 0.0
+        if k % save_every == 0 or k == n_steps:
+            ts.append(t)
+            xs.append(x.copy())
+            us.append(float(uk))
+        if k == n_steps:
+            break
+        if law is not None and w.size:  # RK4 on w with x held over the step
+            k2 = call(t + dt / 2, x, w + dt / 2 * k1)[1]
+            k3 = call(t + dt / 2, x, w + dt / 2 * k2)[1]
+            k4 = call(t + dt, x, w + dt * k3)[1]
+            w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        d.ctrl[0] = uk
+        d.qfrc_applied[:] = 0.0
+        if disturbance is not None:
+            d.qfrc_applied[1] = float(disturbance(t))
+        mujoco.mj_step(m, d)
+    return MujocoRun(np.array(ts), np.array(xs), np.array(us), diverged, t_div, reason)
