@@ -72,7 +72,10 @@ class PlantEntry:
     ``make(damping, **options)`` returns the nominal parameters. ``tuned_poles``,
     ``tuned_gamma`` and ``tuned_a_factor`` define the repaired finite-time design for this
     plant; ``designed_for`` says for which uncertainty set it was made and what it measured
-    there (shown by ``underact list`` and the README).
+    there (shown by ``underact list`` and the README). ``motor`` is the lab device's motor
+    and amplifier (a :class:`~underact.elements.dc_motor.MotorParams`, None if unknown) and
+    ``encoder_counts`` its encoders' counts per revolution (or per metre of a linear
+    axis) for (q_a, q_u), None if unknown: the hardware models of a realistic loop.
     """
 
     name: str
@@ -94,6 +97,8 @@ class PlantEntry:
     nominal_tuned_gamma: float | None = None
     source: str = ""
     extra: dict = field(default_factory=dict)
+    motor: object = None
+    encoder_counts: tuple | None = None
 
     def params(self, *, damping: bool = False, **options):
         """The nominal parameters (``make(damping, **options)``), with viscous damping if

@@ -46,6 +46,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from ..elements.dc_motor import MotorParams
 from ..parts import Hooks, check_real, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
 from .base import ManipulatorPlant
@@ -317,4 +318,11 @@ register_plant(PlantEntry(
     # large-angle scenario (z1(0) = 0.57 m, |z1| up to 1.4 m, |z2| 3.7 m/s, |z4| 9.2 rad/s),
     # so the grid {-1, 0, 1} x scale spans the operating region
     rbf_input_scale=(1.0, 5.0, 1.0, 10.0),
+    # IP02: Rm = 2.6 ohm, kt = km = 7.67e-3, Kg = 3.71, eta_g = eta_m = 1 as set in
+    # setup_ip02_sip.m, motor pinion radius 6.35e-3 m (config_ip02.m), +-10 V; the cart
+    # encoder gives 4096 counts per turn of its 0.01483 m pinion, i.e. 4096/(2 pi 0.01483)
+    # counts per metre, the pendulum's 4096 counts/rev (config_ip02.m, config_sp.m)
+    motor=MotorParams(Rm=2.6, kt=7.67e-3, km=7.67e-3, v_max=10.0, Kg=3.71, r=6.35e-3,
+                      name="ip02"),
+    encoder_counts=(4096 / (2 * math.pi * 0.01482975), 4096),
     source="Quanser IP02 config_ip02.m / setup_ip02_sip.m and config_sp.m"))

@@ -33,6 +33,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from ..elements.dc_motor import MotorParams
 from ..errors import ConfigError
 from ..parts import Hooks, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
@@ -360,6 +361,10 @@ register_plant(PlantEntry(
     nominal_tuned_poles=(-125.34583934290603, -50.69732926226456, -11.361545240781233,
                          -4.595286154048145),
     nominal_tuned_gamma=1e-4, options=("model",),
+    # direct drive: Rm = 8.4 ohm, kt = km = 0.042 (qube2_rotpen_param.m), +-10 V recommended
+    # (QUBE-Servo 2 manual); 2048 counts/rev on both encoders (same manual)
+    motor=MotorParams(Rm=8.4, kt=0.042, km=0.042, v_max=10.0, name="qube-servo-2"),
+    encoder_counts=(2048, 2048),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
@@ -379,4 +384,9 @@ register_plant(PlantEntry(
                   "factor uniform in [0.8, 1.2]", "scenarios": ("near-upright", "paper-1"),
                   "how": "tune --robust with the estimator of a on 100 draws (seed 0), "
                          "checked on 300 others (seed 1)"},
+    # SRV02: Rm = 2.6 ohm, kt = km = 7.68e-3, Kg = 70, eta_g = 0.90, eta_m = 0.69 (SRV02 /
+    # ROTPEN manual), +-10 V; 4096 counts/rev on both encoders (SRV02 manual)
+    motor=MotorParams(Rm=2.6, kt=7.68e-3, km=7.68e-3, v_max=10.0, Kg=70.0, eta_g=0.90,
+                      eta_m=0.69, name="srv02"),
+    encoder_counts=(4096, 4096),
     source="Quanser SRV02 / ROTPEN user manual"))
