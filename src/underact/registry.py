@@ -74,8 +74,8 @@ class PlantEntry:
     plant; ``designed_for`` says for which uncertainty set it was made and what it measured
     there (shown by ``underact list`` and the README). ``motor`` is the lab device's motor
     and amplifier (a :class:`~underact.elements.dc_motor.MotorParams`, None if unknown) and
-    ``encoder_counts`` its encoders' counts per revolution (or per metre of a linear
-    axis) for (q_a, q_u), None if unknown: the hardware models of a realistic loop.
+    ``encoder_resolution`` its encoders' resolution for (q_a, q_u) in rad (or m) per
+    count, None if unknown: the hardware models of a realistic loop.
     """
 
     name: str
@@ -98,7 +98,7 @@ class PlantEntry:
     source: str = ""
     extra: dict = field(default_factory=dict)
     motor: object = None
-    encoder_counts: tuple | None = None
+    encoder_resolution: tuple | None = None
 
     def params(self, *, damping: bool = False, **options):
         """The nominal parameters (``make(damping, **options)``), with viscous damping if
@@ -138,7 +138,7 @@ _CONTROLLERS: dict[str, ControllerEntry] = {}
 _PARAMS_TYPES: dict[type, type] = {}
 _LOADED = [False]
 _BUILTIN_PACKAGES = ("underact.plants", "underact.controllers", "underact.elements",
-                     "underact.observers", "underact.disturbances")
+                     "underact.observers", "underact.disturbances", "underact.sensors")
 
 
 def _load_builtins() -> None:

@@ -103,10 +103,12 @@ def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResu
             ctrl = controller_from_dict(c, nominal)
         elements = tuple(kind_class(e["kind"], "element").from_dict(e) for e in cfg["elements"])
         dist = kind_class(cfg["disturbance"]["kind"], "disturbance").from_dict(cfg["disturbance"])
+        sens = cfg.get("sensor")
+        sensor = None if sens is None else kind_class(sens["kind"], "sensor").from_dict(sens)
         observers = tuple(kind_class(o["kind"], "observer").from_dict(o) for o in cfg["observers"])
         labels = {k: cfg[k] for k in ("scenario", "plant_name") if k in cfg}
         table = simulate(plant, ctrl, np.asarray(cfg["x0"], float), elements=elements,
-                         disturbance=dist, observers=observers, t_final=cfg["t_final"],
+                         sensor=sensor, disturbance=dist, observers=observers, t_final=cfg["t_final"],
                          dt=cfg["dt"], save_every=cfg["save_every"], seeds=cfg.get("seed"),
                          labels=labels, progress=progress)
     except KeyError as exc:

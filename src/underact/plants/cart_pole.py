@@ -320,9 +320,9 @@ register_plant(PlantEntry(
     rbf_input_scale=(1.0, 5.0, 1.0, 10.0),
     # IP02: Rm = 2.6 ohm, kt = km = 7.67e-3, Kg = 3.71, eta_g = eta_m = 1 as set in
     # setup_ip02_sip.m, motor pinion radius 6.35e-3 m (config_ip02.m), +-10 V; the cart
-    # encoder gives 4096 counts per turn of its 0.01483 m pinion, i.e. 4096/(2 pi 0.01483)
-    # counts per metre, the pendulum's 4096 counts/rev (config_ip02.m, config_sp.m)
+    # encoder gives 4096 counts per turn of its 0.01483 m pinion, 2 pi 0.01483/4096 =
+    # 2.27e-5 m per count; the pendulum's 4096 counts/rev (config_ip02.m, config_sp.m)
     motor=MotorParams(Rm=2.6, kt=7.67e-3, km=7.67e-3, v_max=10.0, Kg=3.71, r=6.35e-3,
                       name="ip02"),
-    encoder_counts=(4096 / (2 * math.pi * 0.01482975), 4096),
+    encoder_resolution=(2 * math.pi * 0.01482975 / 4096, 2 * math.pi / 4096),
     source="Quanser IP02 config_ip02.m / setup_ip02_sip.m and config_sp.m"))

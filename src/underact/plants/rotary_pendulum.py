@@ -364,7 +364,7 @@ register_plant(PlantEntry(
     # direct drive: Rm = 8.4 ohm, kt = km = 0.042 (qube2_rotpen_param.m), +-10 V recommended
     # (QUBE-Servo 2 manual); 2048 counts/rev on both encoders (same manual)
     motor=MotorParams(Rm=8.4, kt=0.042, km=0.042, v_max=10.0, name="qube-servo-2"),
-    encoder_counts=(2048, 2048),
+    encoder_resolution=(2 * math.pi / 2048, 2 * math.pi / 2048),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
@@ -388,5 +388,5 @@ register_plant(PlantEntry(
     # ROTPEN manual), +-10 V; 4096 counts/rev on both encoders (SRV02 manual)
     motor=MotorParams(Rm=2.6, kt=7.68e-3, km=7.68e-3, v_max=10.0, Kg=70.0, eta_g=0.90,
                       eta_m=0.69, name="srv02"),
-    encoder_counts=(4096, 4096),
+    encoder_resolution=(2 * math.pi / 4096, 2 * math.pi / 4096),
     source="Quanser SRV02 / ROTPEN user manual"))

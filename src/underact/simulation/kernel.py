@@ -59,6 +59,7 @@ class KernelSpec:
     controller: object | None  # Hooks with "law", "check"
     elements: tuple = ()  # Hooks with "sample", "apply"
     observers: tuple = ()  # Hooks with "start", "update"
+    sensors: tuple = ()  # at most one: Hooks with "measure" (the controller sees its output)
 
     def hook_functions(self) -> dict:
         """The injected globals: name in the generated source -> dispatcher."""
@@ -69,6 +70,8 @@ class KernelSpec:
                   "CTRL_LAW": self.controller["law"], "CTRL_CHECK": self.controller["check"]}
         for i, e in enumerate(self.elements):
             g |= {f"E{i}_SAMPLE": e["sample"], f"E{i}_APPLY": e["apply"]}
+        for i, m in enumerate(self.sensors):
+            g |= {f"S{i}_MEASURE": m["measure"]}
         for i, o in enumerate(self.observers):
             g |= {f"O{i}_START": o["start"], f"O{i}_UPDATE": o["update"]}
         return g
@@ -78,7 +81,9 @@ class Slots:
     """Positions in LAY, assigned in a fixed order for a combination."""
 
     def __init__(self, spec: KernelSpec):
-        n_e, n_o = len(spec.elements), len(spec.observers)
+        n_e, n_o, n_s = len(spec.elements), len(spec.observers), len(spec.sensors)
+        if n_s > 1:
+            raise ValueError("a loop has at most one sensor part")
         pos = 0
 
         def take(k):
@@ -90,8 +95,10 @@ class Slots:
         self.x_end, self.w_end = take(2)  # X[0:nx], X[nx:nx+nw]
         self.c_end = take(n_e)  # X[.. c_e ..]
         self.p_plant, self.p_dist, self.p_nf, self.p_ctrl = take(4)  # P bounds: end of each
+        self.p_sens = take(n_s)
         self.p_elem = take(n_e)
         self.p_obs = take(n_o)
+        self.ds_end = take(n_s)  # D: the sensor's discrete state first, then the elements'
         self.d_end = take(n_e)
         self.a_end = take(n_o)
         self.nz, self.n_scratch = take(2)
@@ -234,6 +241,7 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
     if spec.controller is not None:
         names += [f"controller={_name(spec.controller['law'])}",
                   f"normal_form={_name(spec.normal_form['to_normal'])}"]
+    names += [f"sensor={_name(m['measure'])}" for m in spec.sensors]
     names += [f"element={_name(e['apply'])}" for e in spec.elements]
     names += [f"observer={_name(o['update'])}" for o in spec.observers]
     # views made once per run: (name, expression)
@@ -243,6 +251,10 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                   ("pc", f"P[{_bounds(s.p_nf, s.p_ctrl)}]"),
                   ("z", f"S[{_bounds(None, s.nz)}]"), ("sc", f"S[{_bounds(s.nz, s.n_scratch)}]")]
     p_prev, d_prev = s.p_ctrl, None
+    for i in range(len(spec.sensors)):
+        views += [(f"ps{i}", f"P[{_bounds(p_prev, s.p_sens[i])}]"),
+                  (f"ds{i}", f"D[{_bounds(d_prev, s.ds_end[i])}]")]
+        p_prev, d_prev = s.p_sens[i], s.ds_end[i]
     for i in range(len(spec.elements)):
         views += [(f"pe{i}", f"P[{_bounds(p_prev, s.p_elem[i])}]"),
                   (f"d{i}", f"D[{_bounds(d_prev, s.d_end[i])}]")]
@@ -263,8 +275,20 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
             f"    dw = dX[LAY[{s.x_end}]:LAY[{s.w_end}]]",
             "    if not NF_IN_DOMAIN(x, pnf):",
             "        return 0.0, 0.0, 0.0, 1",
-            "    NF_TO_NORMAL(x, pnf, z)",
-            "    u_cmd = CTRL_LAW(t, x, z, w, pc, dw, sc)",
+        ]
+        if spec.sensors:  # the controller sees the measured state y, held between samples
+            body += [
+                "    if sample:",
+                "        S0_MEASURE(k, t, x, ds0, ps0)",
+                f"    y = ds0[0:LAY[{s.x_end}]]",
+                "    if not NF_IN_DOMAIN(y, pnf):",
+                "        return 0.0, 0.0, 0.0, 1",
+            ]
+        else:
+            body.append("    y = x")
+        body += [
+            "    NF_TO_NORMAL(y, pnf, z)",
+            "    u_cmd = CTRL_LAW(t, y, z, w, pc, dw, sc)",
         ]
     else:
         body.append("    u_cmd = 0.0")

@@ -92,6 +92,7 @@ def simulate(
     x0=None,
     *,
     elements: tuple = (),
+    sensor=None,
     disturbance=None,
     observers: tuple | None = None,
     t_final: float = 10.0,
@@ -118,6 +119,10 @@ def simulate(
         Initial plant states.
     elements : tuple of elements
         Loop elements after the controller's own, for every run (e.g. a zero-order hold).
+    sensor : sensor part or list, optional
+        What the controller sees instead of the true state (e.g.
+        :class:`~underact.sensors.lab.LabSensors`: sampled, quantized, noisy positions and
+        filtered velocities), one for every run or one per run; the true state by default.
     disturbance : disturbance or list, optional
         Generalised force on the unactuated coordinate; none by default.
     observers : tuple of observers, optional
@@ -201,6 +206,14 @@ def simulate(
         raise ConfigError("elements: every run of a batch must have the same loop elements "
                           "(types and order)")
     n_elem = len(elems_per_run[0])
+    sensors = _broadcast("sensor", list(sensor) if is_seq(sensor) else [sensor], B)
+    if any((m is None) != (sensors[0] is None) for m in sensors):
+        raise ConfigError("sensor: a batch cannot mix runs with and without a sensor")
+    has_sensor = sensors[0] is not None
+    if has_sensor:
+        if not closed:
+            raise ConfigError("sensor: a sensor needs a controller (it feeds the controller)")
+        _same_type("sensor", sensors)
     p0 = plants[0]
     ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(p0.state_names),
                           position_indices=tuple(p0.position_indices))
@@ -254,6 +267,16 @@ def simulate(
                                         for es in elems_per_run], "discrete state size")
           for i in range(n_elem)]
     ce = [np.zeros((B, elems_per_run[0][i].n_continuous)) for i in range(n_elem)]
+    if has_sensor:
+        ps = [_equal_sizes("sensor", [np.asarray(m.packed(dt=dt, n_states=nx), float)
+                                      for m in sensors], "parameter layout")]
+        ds = [_equal_sizes("sensor", [np.asarray(m.initial_discrete(n_states=nx), float)
+                                      for m in sensors], "discrete state size")]
+        if ds[0].shape[1] < nx:
+            raise ConfigError(f"sensor: its discrete state must start with the measured state "
+                              f"({nx} values), got {ds[0].shape[1]}")
+    else:
+        ps, ds = [], []
     po = [np.tile(np.asarray(o.packed(ctx), float), (B, 1)) for o in obs]
     ao = [np.tile(np.asarray(o.initial(ctx), float), (B, 1)) for o in obs]
     for o, a in zip(obs, ao, strict=True):
@@ -265,7 +288,8 @@ def simulate(
                         normal_form=type(nfs[0]).hooks if closed else None,
                         controller=type(inner[0]).hooks if closed else None,
                         elements=tuple(type(e).hooks for e in elems_per_run[0]),
-                        observers=tuple(type(o).hooks for o in obs))
+                        observers=tuple(type(o).hooks for o in obs),
+                        sensors=(type(sensors[0]).hooks,) if has_sensor else ())
     kern = K.build_kernel(spec)
     s = kern.slots
     LAY = np.zeros(s.size, dtype=np.int64)
@@ -279,11 +303,11 @@ def simulate(
     for slot, arr in ((s.p_plant, pp), (s.p_dist, pd_), (s.p_nf, pn), (s.p_ctrl, pc)):
         pos += arr.shape[1]
         LAY[slot] = pos
-    for slot, arr in zip(s.p_elem + s.p_obs, pe + po, strict=True):
+    for slot, arr in zip(s.p_sens + s.p_elem + s.p_obs, ps + pe + po, strict=True):
         pos += arr.shape[1]
         LAY[slot] = pos
     pos = 0
-    for slot, arr in zip(s.d_end, de, strict=True):
+    for slot, arr in zip(s.ds_end + s.d_end, ds + de, strict=True):
         pos += arr.shape[1]
         LAY[slot] = pos
     pos = 0
@@ -293,9 +317,9 @@ def simulate(
     LAY[s.nz] = nz
     LAY[s.n_scratch] = nz + n_scratch
 
-    P = np.ascontiguousarray(np.concatenate([pp, pd_, pn, pc] + pe + po, axis=1))
+    P = np.ascontiguousarray(np.concatenate([pp, pd_, pn, pc] + ps + pe + po, axis=1))
     X = np.ascontiguousarray(np.concatenate([np.stack(x0), W0] + ce, axis=1))
-    D = np.ascontiguousarray(np.concatenate(de, axis=1) if de else np.zeros((B, 0)))
+    D = np.ascontiguousarray(np.concatenate(ds + de, axis=1) if ds + de else np.zeros((B, 0)))
     ACC = np.ascontiguousarray(np.concatenate(ao, axis=1) if ao else np.zeros((B, 0)))
     S = n_steps // save_every + 3
     out_t = np.zeros((B, S))
@@ -384,6 +408,7 @@ def simulate(
             "controller": None if not closed else cfg(inner[b], lambda c: {
                 **c.to_dict(), "nominal_plant": c.nominal_plant.to_dict()}),
             "elements": [cfg(e, lambda e: e.to_dict()) for e in elems_per_run[b]],
+            "sensor": None if not has_sensor else cfg(sensors[b], lambda m: m.to_dict()),
             "disturbance": cfg(dists[b], lambda d: d.to_dict()),
             "observers": cfg(obs, lambda o: [x.to_dict() for x in o]),
             "x0": np.asarray(x0[b]).tolist(),

@@ -1,0 +1,1 @@
+"""Sensors: what the controller sees instead of the true state (one module each)."""
