@@ -99,6 +99,9 @@ class PlantEntry:
     extra: dict = field(default_factory=dict)
     motor: object = None
     encoder_resolution: tuple | None = None
+    # the `hardware` preset: the tuned design with these linear-analog poles, chosen under
+    # the realistic loop (examples/hardware_sweep.py); None where none was chosen
+    hardware_poles: tuple | None = None
 
     def params(self, *, damping: bool = False, **options):
         """The nominal parameters (``make(damping, **options)``), with viscous damping if
@@ -125,11 +128,13 @@ class PlantEntry:
 
 @dataclass(frozen=True)
 class ControllerEntry:
-    """A controller by name: ``build(entry, nominal_plant) -> controller``."""
+    """A controller by name: ``build(entry, nominal_plant) -> controller``; ``compare``:
+    whether ``underact compare`` runs it by default."""
 
     name: str
     description: str
     build: Callable
+    compare: bool = True
 
 
 _KINDS: dict[str, type] = {}

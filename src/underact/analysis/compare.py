@@ -24,8 +24,11 @@ BASE_KEYS = ("plant", "scenario", "controller", "settled", "settling_time_s", "p
 
 
 def default_controllers() -> list[str]:
-    """The six of the comparison, then any other registered controller."""
-    names = controller_names()
+    """The six of the comparison, then any other registered controller that asks to be
+    compared (the ``hardware`` preset does not: it is made for the realistic loop)."""
+    from ..registry import controller_entry
+
+    names = [n for n in controller_names() if controller_entry(n).compare]
     return [n for n in COMPARE_ORDER if n in names] + [n for n in names if n not in COMPARE_ORDER]
 
 

@@ -21,7 +21,7 @@ __all__ = ["PAPER_BETA", "PAPER_GAMMA", "preset_design", "CONTROLLER_PRESETS"]
 PAPER_BETA = (13.0, 12.0, 11.0, 20.0)
 PAPER_GAMMA = 500.0
 
-CONTROLLER_PRESETS = ("tuned", "paper", "backstepping", "tuned-nominal")
+CONTROLLER_PRESETS = ("tuned", "paper", "backstepping", "tuned-nominal", "hardware")
 
 
 def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
@@ -41,6 +41,12 @@ def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
         # a: with it the linear law diverges from the 60 degree start within 45 ms (a_hat's
         # early move shifts z_1 by up to 0.4 rad, which a linear law passes on uncompressed)
         return d if name == "tuned" else d.with_(tau=0.0, name="backstepping", a_estimator=0.0)
+    if name == "hardware":
+        if entry.hardware_poles is None:
+            raise ConfigError(f"controller: plant {entry.name!r} has no 'hardware' design")
+        return FiniteTimeDesign(name="hardware", beta=tuple(gains_from_poles(entry.hardware_poles)),
+                                gamma=entry.tuned_gamma, rbf=rbf, chain_scaling=True,
+                                a_factor=entry.tuned_a_factor, a_estimator=50.0)
     if name == "tuned-nominal":
         if entry.nominal_tuned_poles is None:
             raise ConfigError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "
@@ -65,6 +71,9 @@ register_controller(ControllerEntry("paper", "the finite-time design exactly as 
                                     _builder("paper")))
 register_controller(ControllerEntry("tuned-nominal", "the earlier default, tuned on the "
                                     "nominal plant (a_factor 1)", _builder("tuned-nominal")))
+register_controller(ControllerEntry("hardware", "the finite-time design with slower gains "
+                                    "chosen under the realistic loop (hardware-check)",
+                                    _builder("hardware"), compare=False))
 register_controller(ControllerEntry("backstepping", "the tuned gains with tau = 0 "
                                     "(asymptotic), a fixed",
                                     _builder("backstepping")))

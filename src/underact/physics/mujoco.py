@@ -77,15 +77,18 @@ class MujocoRun:
 
 
 def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=None,
-                    u=None, disturbance=None, save_every: int = 1,
-                    eps: float = EPS) -> MujocoRun:
+                    u=None, disturbance=None, sensor=None, elements: tuple = (),
+                    save_every: int = 1, eps: float = EPS) -> MujocoRun:
     """Run the plant on MuJoCo from ``x0 = [q_a, q_a', q_u, q_u']`` for ``t_final`` s.
 
     The input is ``controller`` (any underact controller: its law is evaluated at the start
     of every step and held over it, its own state integrated by RK4 with the plant state
     held), or ``u(t)`` (a callable), or none. ``disturbance``: F_d(t) on q_u (any underact
-    disturbance, or a callable), held over each step. A controlled run stops when the state
-    leaves the controller's normal-form domain or stops being finite.
+    disturbance, or a callable), held over each step. ``sensor`` and ``elements`` are the
+    same parts as :func:`underact.simulate` takes (a controller's own elements included),
+    run through their own compiled hooks at the start of every step: no second copy of
+    them. A controlled run stops when the state leaves the controller's normal-form domain
+    or stops being finite.
     """
     mujoco = _mujoco()
     if controller is not None and u is not None:
@@ -105,9 +108,25 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
     mujoco.mj_forward(m, d)
     law = None
     if controller is not None:
-        if getattr(controller, "elements", ()):
-            raise ConfigError("simulate_mujoco: loop elements are not supported on MuJoCo "
-                              "yet; give the bare controller")
+        from ..controllers.wrapped import unwrap
+
+        controller, own = unwrap(controller)
+        elements = tuple(own) + tuple(elements)
+    elems = []
+    for e in elements:
+        if e.n_continuous:
+            raise ConfigError(f"simulate_mujoco: element {type(e).__name__} has continuous "
+                              f"state, which the MuJoCo loop does not integrate")
+        elems.append((e.hooks["sample"], e.hooks["apply"], np.asarray(e.packed(dt=dt), float),
+                      np.array(e.initial_discrete(), float)))
+    c_empty = np.zeros(0)
+    if sensor is not None:
+        if controller is None:
+            raise ConfigError("sensor: a sensor needs a controller (it feeds the controller)")
+        measure = sensor.hooks["measure"]
+        s_p = np.asarray(sensor.packed(dt=dt, n_states=4), float)
+        s_d = np.array(sensor.initial_discrete(n_states=4), float)
+    if controller is not None:
         law, to_normal = controller.hooks["law"], controller.normal_form.hooks["to_normal"]
         p, nf_p = controller.packed(), controller.normal_form.packed()
         z = np.empty(controller.normal_form.n)
@@ -134,7 +153,17 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             diverged, t_div, reason = True, t, "left the normal form's domain"
             break
         if law is not None:
-            uk, k1 = call(t, x, w)
+            y = x
+            if sensor is not None:
+                measure(k, t, x, s_d, s_p)
+                y = s_d[:4].copy()
+                if not in_domain(y, nf_p):
+                    diverged, t_div, reason = True, t, "left the normal form's domain"
+                    break
+            uk, k1 = call(t, y, w)
+            for sample, apply, e_p, e_d in elems:
+                sample(k, t, uk, x, c_empty, e_d, e_p)
+                uk, _ = apply(t, uk, x, c_empty, e_d, e_p, c_empty)
         elif u is not None:
             uk = float(u(t))
         else:
@@ -145,10 +174,10 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             us.append(float(uk))
         if k == n_steps:
             break
-        if law is not None and w.size:  # RK4 on w with x held over the step
-            k2 = call(t + dt / 2, x, w + dt / 2 * k1)[1]
-            k3 = call(t + dt / 2, x, w + dt / 2 * k2)[1]
-            k4 = call(t + dt, x, w + dt * k3)[1]
+        if law is not None and w.size:  # RK4 on w with x (or y) held over the step
+            k2 = call(t + dt / 2, y, w + dt / 2 * k1)[1]
+            k3 = call(t + dt / 2, y, w + dt / 2 * k2)[1]
+            k4 = call(t + dt, y, w + dt * k3)[1]
             w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         d.ctrl[0] = uk
         d.qfrc_applied[:] = 0.0

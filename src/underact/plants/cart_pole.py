@@ -325,4 +325,6 @@ register_plant(PlantEntry(
     motor=MotorParams(Rm=2.6, kt=7.67e-3, km=7.67e-3, v_max=10.0, Kg=3.71, r=6.35e-3,
                       name="ip02"),
     encoder_resolution=(2 * math.pi * 0.01482975 / 4096, 2 * math.pi / 4096),
+    # `python examples/hardware_sweep.py --plant cart-pole`: 40/40 under the realistic loop
+    hardware_poles=tuple(-1.0 * 2.5**k for k in (3, 2, 1, 0)),
     source="Quanser IP02 config_ip02.m / setup_ip02_sip.m and config_sp.m"))

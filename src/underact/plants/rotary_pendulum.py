@@ -365,6 +365,9 @@ register_plant(PlantEntry(
     # (QUBE-Servo 2 manual); 2048 counts/rev on both encoders (same manual)
     motor=MotorParams(Rm=8.4, kt=0.042, km=0.042, v_max=10.0, name="qube-servo-2"),
     encoder_resolution=(2 * math.pi / 2048, 2 * math.pi / 2048),
+    # `python examples/hardware_sweep.py --plant qube-servo-2`: balances 40/40 sampled plants
+    # under the realistic loop at 500 Hz (the tuned gains balance none)
+    hardware_poles=tuple(-1.5 * 3.0**k for k in (3, 2, 1, 0)),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
@@ -389,4 +392,6 @@ register_plant(PlantEntry(
     motor=MotorParams(Rm=2.6, kt=7.68e-3, km=7.68e-3, v_max=10.0, Kg=70.0, eta_g=0.90,
                       eta_m=0.69, name="srv02"),
     encoder_resolution=(2 * math.pi / 4096, 2 * math.pi / 4096),
+    # `python examples/hardware_sweep.py --plant rotpen`: 40/40 under the realistic loop
+    hardware_poles=tuple(-1.0 * 3.0**k for k in (3, 2, 1, 0)),
     source="Quanser SRV02 / ROTPEN user manual"))

@@ -1,0 +1,80 @@
+"""How the `hardware` preset's gains were chosen: a sweep of finite-time pole sets under the
+realistic loop, over sampled plants.
+
+The realistic loop (`underact.analysis.hardware.realistic_loop`): the rigid plant with
+damping, encoders of the rig's resolution sampled at 500 Hz, velocities by Quanser's filters
+(A = 50 and 100 1/s, Tustin), the output held at 500 Hz, the DC motor and its +-10 V
+amplifier. Each candidate is the finite-time design with linear-analog poles -p0 r^k
+(k = 3, 2, 1, 0), the estimator of a on (50 1/s), and the entry's other settings; it runs
+from `near-upright` on `--plants` plants with m, l, J, L, I each within +-20 % (seed 0).
+A run counts when it is *balanced*: no divergence, and |q_u| < 0.05 rad over the last
+second. The best candidate balances the most plants; ties go to the smaller median
+pendulum residual.
+
+    python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+
+import underact as ua
+from underact.analysis.hardware import realistic_loop
+from underact.controllers.design import gains_from_poles
+from underact.controllers.finite_time import FiniteTimeController
+from underact.controllers.presets import preset_design
+from underact.registry import draw_factors, plant_for
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plant", default="qube-servo-2")
+    ap.add_argument("--plants", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    entry = ua.plant_entry(args.plant)
+    nom = entry.params()
+    loop = realistic_loop(args.plant)
+    fields = tuple(plant_for(nom).uncertain_fields)
+    f = draw_factors(fields, range(args.plants), level=0.2, seed=args.seed,
+                     n_total=args.plants)
+    plants = [loop.true_plant.perturbed(**dict(zip(fields, r.tolist(), strict=True)))
+              for r in f]
+    x0 = np.tile(np.asarray(entry.scenario("near-upright").x0, float), (args.plants, 1))
+    base = preset_design("tuned", entry)
+    best = None
+    print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz")
+    print("   p0     r   balanced  median |q_u| last 1 s  median |q_a|")
+    for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0), (2.0, 2.5, 3.0)):
+        poles = tuple(-p0 * r**k for k in (3, 2, 1, 0))
+        d = base.with_(beta=tuple(gains_from_poles(poles)), a_estimator=50.0,
+                       name="hardware")
+        c = FiniteTimeController(d, nom, warn=False)
+        t = ua.simulate(plants, c, x0, sensor=loop.sensor, elements=loop.elements,
+                        t_final=10.0, save_every=20)
+        ok, ru, ra = 0, [], []
+        for i in range(args.plants):
+            run = t.run(i)
+            if run.metrics["diverged"]:
+                continue
+            last = run.t >= run.t[-1] - 1.0
+            qu = np.abs(run.x[last, 2]).max()
+            if qu < 0.05:
+                ok += 1
+                ru.append(qu)
+                ra.append(np.abs(run.x[last, 0]).max())
+        med_u = float(np.median(ru)) if ru else float("nan")
+        med_a = float(np.median(ra)) if ra else float("nan")
+        print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {med_u:12.4f} {med_a:20.4f}")
+        key = (ok, -med_u if ru else -1.0)
+        if best is None or key > best[0]:
+            best = (key, p0, r)
+    _, p0, r = best
+    print(f"best: p0 = {p0}, r = {r}: poles {tuple(-p0 * r**k for k in (3, 2, 1, 0))}")
+
+
+if __name__ == "__main__":
+    main()

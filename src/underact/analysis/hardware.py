@@ -1,0 +1,151 @@
+"""What a lab rig does to a controller: the realistic loop, on our plant and on MuJoCo.
+
+The realistic loop of a plant entry that names its motor and encoders:
+
+- the true plant is the rigid-body model (``model="rigid"`` where the plant has one) with
+  viscous damping on, from the entry's own parameters; the controller is built, as always,
+  on the nominal plant;
+- sensors (:class:`~underact.sensors.lab.LabSensors`): encoders of the entry's resolution
+  sampled at f_s, velocities by A s/(s + A) with Quanser's A = 50 1/s (arm) and 100 1/s
+  (pendulum) by Tustin, optional Gaussian noise;
+- the controller's output held at f_s (:class:`~underact.elements.zero_order_hold.ZeroOrderHold`,
+  optionally one sample late), then the DC motor and its amplifier
+  (:class:`~underact.elements.dc_motor.DCMotor`, ``+-v_max``).
+
+A run is reported by ``balanced``: it did not diverge and the pendulum stayed within
+``balance_tol`` (0.05 rad, about 3 degrees) of upright over the last second. The strict
+``settled`` of the other studies (every position within 1e-3) cannot hold under encoders
+whose count is 3e-3 rad (QUBE), so both are given. Also measured: the peak amplifier
+voltage, the fraction of the run the amplifier clipped, and the chattering of u at rest
+(the RMS of the plant's input over the last second).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..controllers.files import make_controller
+from ..elements.dc_motor import DCMotor
+from ..elements.zero_order_hold import ZeroOrderHold
+from ..errors import ConfigError
+from ..registry import plant_entry
+from ..sensors.lab import LabSensors
+from ..simulation.simulate import simulate
+
+__all__ = ["RealisticLoop", "realistic_loop", "hardware_check", "PHYSICS", "BALANCE_TOL"]
+
+PHYSICS = ("underact", "mujoco")
+BALANCE_TOL = 0.05  # rad
+
+
+@dataclasses.dataclass(frozen=True)
+class RealisticLoop:
+    """The parts of a realistic loop for one plant entry (see the module docstring)."""
+
+    true_plant: object  # parameters
+    sensor: LabSensors
+    hold: ZeroOrderHold
+    motor: DCMotor
+
+    @property
+    def elements(self) -> tuple:
+        """The elements after the controller: the hold, then the motor."""
+        return (self.hold, self.motor)
+
+
+def realistic_loop(plant: str, *, rate: float = 500.0, delay: int = 0,
+                   noise_std: tuple = (0.0, 0.0), velocity_bandwidth=(50.0, 100.0),
+                   seed: int = 0, dt: float = 1e-4) -> RealisticLoop:
+    """The realistic loop of plant entry ``plant`` at sample rate ``rate`` (Hz)."""
+    entry = plant_entry(plant)
+    if entry.motor is None or entry.encoder_resolution is None:
+        raise ConfigError(f"--plant: {plant} names no motor or encoders in its registry entry")
+    if not (math.isfinite(rate) and rate > 0):
+        raise ConfigError(f"--rate: must be finite and > 0 (Hz), got {rate!r}")
+    period = 1.0 / rate
+    steps = round(period / dt)
+    if steps < 1 or not math.isclose(steps * dt, period, rel_tol=1e-9):
+        raise ConfigError(f"--rate: the sample period 1/{rate:g} s must be a whole number of "
+                          f"integration steps dt = {dt:g} s")
+    kw = {"model": "rigid"} if "model" in entry.options else {}
+    true = entry.params(damping=True, **kw)
+    sensor = LabSensors(period=period, resolution=tuple(entry.encoder_resolution),
+                        velocity_bandwidth=tuple(velocity_bandwidth),
+                        noise_std=tuple(noise_std), seed=int(seed))
+    return RealisticLoop(true, sensor, ZeroOrderHold(period, delay=delay), DCMotor(entry.motor))
+
+
+def _summarize(t, x, u, diverged, reason, t_div, loop: RealisticLoop, horizon: float,
+               settle_metrics: dict) -> dict:
+    last = t >= t[-1] - 1.0 + 1e-12
+    volts = loop.motor.volts(u, x[:, 1])
+    tail_ok = (not diverged) and t[-1] >= horizon - 1e-9
+    balanced = bool(tail_ok and np.abs(x[last, 2]).max() < BALANCE_TOL)
+    return {**settle_metrics,
+            "diverged": bool(diverged), "divergence_reason": reason,
+            "divergence_time_s": float(t_div) if diverged else None,
+            "balanced": balanced,
+            "peak_abs_volts": float(np.abs(volts).max()),
+            "rms_u_last_s": float(np.sqrt(np.mean(u[last] ** 2))) if tail_ok else None,
+            "residual_q_a": float(np.abs(x[last, 0]).max()) if tail_ok else None,
+            "residual_q_u": float(np.abs(x[last, 2]).max()) if tail_ok else None}
+
+
+def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"), *,
+                   physics=("underact",), rate: float = 500.0, delay: int = 0,
+                   noise_std=(0.0, 0.0), t_final: float = 10.0, dt: float = 1e-4,
+                   seed: int = 0, progress=None) -> list[dict]:
+    """Every controller from every scenario's start under the realistic loop, on each
+    physics; one dict per run (the keys of ``summary.json``'s runs, ``plant``, ``physics``,
+    ``balanced``, ``peak_abs_volts``, ``fraction_saturated``, ``rms_u_last_s``)."""
+    for ph in physics:
+        if ph not in PHYSICS:
+            raise ConfigError(f"--physics: must be one of {', '.join(PHYSICS)}, got {ph!r}")
+    entry = plant_entry(plant)
+    for sc in scenarios:
+        entry.scenario(sc)
+    nominal = entry.params()
+    loop = realistic_loop(plant, rate=rate, delay=delay, noise_std=noise_std, seed=seed, dt=dt)
+    ctrls = [make_controller(c, plant, nominal) for c in controllers]
+    save = max(1, round(loop.sensor.period / dt))
+    rows = []
+    for sc_name in scenarios:
+        x0 = np.asarray(entry.scenario(sc_name).x0, float)
+        for name, ctrl in zip(controllers, ctrls, strict=True):
+            for ph in physics:
+                if ph == "underact":
+                    r = simulate([loop.true_plant], ctrl, x0, sensor=loop.sensor,
+                                 elements=loop.elements, t_final=t_final, dt=dt,
+                                 save_every=save).run(0)
+                    m = r.metrics
+                    row = _summarize(r.t, r.x, r.u, bool(m["diverged"]),
+                                     m.get("divergence_reason"), m.get("divergence_time_s"),
+                                     loop, t_final,
+                                     {"settled": bool(m["settled"]),
+                                      "settling_time_s": m.get("settling_time_s"),
+                                      "peak_abs_u": m.get("peak_abs_u"),
+                                      "control_energy": m.get("control_energy")})
+                    row["fraction_saturated"] = m.get("saturated_fraction")
+                else:
+                    from ..physics.mujoco import simulate_mujoco
+
+                    r = simulate_mujoco(loop.true_plant, x0, t_final=t_final, dt=dt,
+                                        controller=ctrl, sensor=loop.sensor,
+                                        elements=loop.elements, save_every=save)
+                    volts_cmd = loop.motor.volts(r.u, r.x[:, 1])
+                    row = _summarize(r.t, r.x, r.u, r.diverged, r.reason,
+                                     r.divergence_time_s, loop, t_final,
+                                     {"settled": None, "settling_time_s": None,
+                                      "peak_abs_u": float(np.abs(r.u).max()),
+                                      "control_energy": None})
+                    # sampled at f_s: the fraction of samples at the amplifier's limit
+                    row["fraction_saturated"] = float(np.mean(
+                        np.abs(volts_cmd) >= loop.motor.true.v_max * (1 - 1e-9)))
+                rows.append({"plant": plant, "physics": ph, "scenario": sc_name,
+                             "controller": name, **row})
+                if progress:
+                    progress.advance(1, f"{sc_name}, {name}, {ph}")
+    return rows
