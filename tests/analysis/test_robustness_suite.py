@@ -62,8 +62,8 @@ def test_suite_runs_every_criterion_on_paired_setups(small):
     df = small.runs
     nom = ua.plant_params("qube-servo-2")
     names = [c.name for c in small.criteria]
-    assert names == [f"param:{f}" for f in ("m", "l", "J", "L", "I")] + ["initial-angle",
-                                                                          "pulses"]
+    assert names == [f"param:{f}" for f in ("m", "l", "J", "L", "I")] + [
+        "initial-angle", "pulses", "noise", "delay", "actuator"]
     counts = df.groupby(["criterion", "controller"]).size()
     assert counts[("pulses", "tuned")] == 6 and counts[("param:m", "tuned")] == 3
     # one parameter moves, every other stays nominal
@@ -160,3 +160,21 @@ def test_bad_input(tmp_path, capsys, argv, option):
         rc = exc.code
     assert rc == 2 and option in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_sensor_and_actuator_criteria_degrade_with_their_level(small):
+    """Noise, a one-sample delay and a lagging actuator: the loop fails at their largest
+    levels and holds at their smallest, and the runs carry the sensor and elements."""
+    df = small.runs
+    for crit in ("noise", "delay", "actuator"):
+        g = df[(df.criterion == crit) & (df.controller == "tuned")]
+        lo, hi = g.level.min(), g.level.max()
+        assert g[g.level == lo].settled.all(), crit
+        assert not g[g.level == hi].settled.any(), crit
+    cfg = json.loads(df[(df.criterion == "noise") & (df.level_index == 2)].iloc[0]["run_config"])
+    assert cfg["sensor"]["kind"] == "lab-sensors" and cfg["sensor"]["noise_std"][0] == 0.01
+    cfg = json.loads(df[(df.criterion == "delay") & (df.level_index == 2)].iloc[0]["run_config"])
+    assert cfg["elements"] == [{"kind": "zero-order-hold", "period": pytest.approx(0.02),
+                                "delay": 1}]
+    cfg = json.loads(df[df.criterion == "actuator"].iloc[0]["run_config"])
+    assert cfg["elements"][0]["kind"] == "first-order-lag"

@@ -13,7 +13,13 @@ generator. The built-in criteria:
 - ``pulses``: three Gaussian pulses on the unactuated coordinate per run, widths (standard
   deviations) uniform in 0.05-0.1 s, centres uniform in [1 s, t_final - 4 s], random signs,
   peak amplitude at 21 levels from 0 to ``pulse_max`` times m g l (the plant's
-  disturbance scale); ``repetitions`` draws per level.
+  disturbance scale); ``repetitions`` draws per level;
+- ``noise``: Gaussian noise on both position readings (true velocities, read at every
+  step), std from 0 to ``noise_max`` (0.01 rad), ``repetitions`` seeds per level;
+- ``delay``: the controller sampled at period T and applied one sample late
+  (``ZeroOrderHold(T, delay=1)``), T from one step to ``delay_max`` (20 ms);
+- ``actuator``: a first-order torque response u' = (u_cmd - u)/tau (``FirstOrderLag``),
+  tau up to ``lag_max`` (50 ms).
 
 Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
 own perturbation and disturbance are not used), the controller built on the nominal plant,
@@ -41,6 +47,7 @@ import numpy as np
 
 from .._version import __version__
 from ..controllers.files import make_controller
+from ..controllers.wrapped import Wrapped
 from ..disturbances.pulses import GaussianPulses
 from ..errors import ConfigError
 from ..normal_forms.shape_variable import DOMAIN_LIMIT
@@ -69,6 +76,10 @@ class SuiteContext:
     n_levels: int = 21
     repetitions: int = 5
     pulse_max: float = 3.0
+    noise_max: float = 0.01  # rad (or m): the noise criterion's largest std
+    delay_max: float = 0.02  # s: the delay criterion's largest sample period
+    lag_max: float = 0.05  # s: the actuator criterion's largest time constant
+    dt: float = 1e-4
 
     @property
     def unactuated(self) -> int:
@@ -79,12 +90,14 @@ class SuiteContext:
 @dataclass(frozen=True)
 class RunSetup:
     """One run of a criterion: the true plant, the initial state, the disturbance (or None),
-    the elements after the controller's own, and whether it may stop once settled."""
+    the loop elements after the controller's output, the sensor (or None: the true state),
+    and whether it may stop once settled."""
 
     plant: object
     x0: tuple
     disturbance: object = None
     elements: tuple = ()
+    sensor: object = None
     stop_on_settle: bool = True
 
 
@@ -162,9 +175,56 @@ def _pulses(ctx: SuiteContext) -> Criterion:
                      "signs and times", "pulse peak (m g l)", levels, ctx.repetitions, setup)
 
 
+def _noise(ctx: SuiteContext) -> Criterion:
+    """Gaussian noise on both position readings, sampled at every step (true velocities):
+    the law's sensitivity to measurement noise alone."""
+    from ..sensors.lab import LabSensors
+
+    levels = tuple(np.linspace(0.0, ctx.noise_max, ctx.n_levels).tolist())
+    dt = ctx.dt
+
+    def setup(level, rng):
+        s = LabSensors(period=dt, velocity_bandwidth=(0.0, 0.0), noise_std=(level, level),
+                       seed=int(rng.integers(0, 2**53)))
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, sensor=s, stop_on_settle=False)
+    return Criterion("noise", "Gaussian noise on both position readings", "noise std (rad "
+                     "or m)", levels, ctx.repetitions, setup)
+
+
+def _delay(ctx: SuiteContext) -> Criterion:
+    """A sampled controller with a one-sample computation delay: the output held for T and
+    applied one period late (a lag of 1.5 T on average); T at 21 levels up to delay_max."""
+    from ..elements.zero_order_hold import ZeroOrderHold
+
+    steps = np.unique(np.rint(np.linspace(1, ctx.delay_max / ctx.dt, ctx.n_levels)))
+    levels = tuple(float(k * ctx.dt) for k in steps)
+
+    def setup(level, rng):
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0,
+                        elements=(ZeroOrderHold(level, delay=1),))
+    return Criterion("delay", "sampled at period T, applied one sample late",
+                     "sample period T (s)", levels, 1, setup)
+
+
+def _actuator(ctx: SuiteContext) -> Criterion:
+    """A first-order actuator response u' = (u_cmd - u) / tau, tau at 21 levels up to
+    lag_max."""
+    from ..elements.first_order_lag import FirstOrderLag
+
+    levels = tuple(np.linspace(ctx.lag_max / ctx.n_levels, ctx.lag_max, ctx.n_levels).tolist())
+
+    def setup(level, rng):
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, elements=(FirstOrderLag(level),))
+    return Criterion("actuator", "first-order torque response u' = (u_cmd - u)/tau",
+                     "tau (s)", levels, 1, setup)
+
+
 register_criterion("parameters", _parameter_criteria)
 register_criterion("initial-angle", _initial_angle)
 register_criterion("pulses", _pulses)
+register_criterion("noise", _noise)
+register_criterion("delay", _delay)
+register_criterion("actuator", _actuator)
 
 
 def build_criteria(ctx: SuiteContext, names=None) -> list[Criterion]:
@@ -248,7 +308,7 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     model = plant_for(nominal)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
     ctx = SuiteContext(plant, nominal, model, tuple(sc.x0), float(t_final), n_levels,
-                       repetitions, float(pulse_max))
+                       repetitions, float(pulse_max), dt=float(dt))
     crits = build_criteria(ctx, criteria)
     setups = {}
     for c in crits:
@@ -264,18 +324,25 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     for c in crits:
         lst = setups[c.name]
         stop = {s.stop_on_settle for _, _, _, s in lst}
-        elements = {s.elements for _, _, _, s in lst}
-        for what, vals in (("stop_on_settle", stop), ("loop elements", elements)):
+        kinds = {tuple(type(e) for e in s.elements) for _, _, _, s in lst}
+        sens = {type(s.sensor) for _, _, _, s in lst}
+        for what, vals in (("stop_on_settle", stop), ("loop element types", kinds),
+                           ("sensor type", sens)):
             if len(vals) != 1:
                 raise ConfigError(f"criterion {c.name}: its runs disagree on {what} (every "
                                   f"run of a criterion shares one kernel)")
-        stop_flag, elems = stop.pop(), elements.pop()
+        stop_flag = stop.pop()
         dist = [s.disturbance for _, _, _, s in lst]
         dist = None if all(d is None for d in dist) else dist
+        sensor = [s.sensor for _, _, _, s in lst]
+        sensor = None if sensor[0] is None else sensor
         plants = [s.plant for _, _, _, s in lst]
         x0s = np.array([s.x0 for _, _, _, s in lst], float)
         for name, ctrl in zip(controllers, ctrls, strict=True):
-            table = simulate(plants, ctrl, x0s, elements=elems, disturbance=dist,
+            # each run's own elements (their parameters may differ between levels)
+            run_ctrls = [Wrapped(ctrl, *s.elements) if s.elements else ctrl
+                         for _, _, _, s in lst]
+            table = simulate(plants, run_ctrls, x0s, disturbance=dist, sensor=sensor,
                              t_final=t_final, dt=dt, stop_on_settle=stop_flag, seeds=seed)
             df = table.to_pandas()
             df["criterion"] = c.name
