@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -28,3 +30,16 @@ def test_custom_plant():
     out = _run("custom_plant.py")
     assert re.search(r"tuned finite-time\s+settled True", out)
     assert re.search(r"lqr\s+settled True", out)
+
+
+@pytest.mark.slow
+def test_hardware_sweep_finds_the_registered_hardware_poles():
+    """The sweep that chose the `hardware` preset's gains, run again, picks them (QUBE)."""
+    import underact as ua
+
+    out = _run("hardware_sweep.py")
+    m = re.search(r"best: p0 = ([0-9.]+), r = ([0-9.]+)", out)
+    assert m
+    p0, r = float(m.group(1)), float(m.group(2))
+    want = ua.plant_entry("qube-servo-2").hardware_poles
+    assert tuple(-p0 * r**k for k in (3, 2, 1, 0)) == pytest.approx(want)

@@ -893,7 +893,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the initial state of every criterion but initial-angle (default: "
                          "%(default)s; the suite runs on the nominal plant)")
     rb.add_argument("--criteria", nargs="+", default=None, metavar="NAME",
-                    help="criterion groups (default: all: parameters, initial-angle, pulses)")
+                    help="criterion groups (default: all: parameters, initial-angle, pulses, "
+                         "noise, delay, actuator)")
     rb.add_argument("--levels", type=_number_arg("--levels", int, lambda v: v >= 2, ">= 2"),
                     default=21, help="levels per criterion (default: %(default)s)")
     rb.add_argument("--repetitions", type=_positive_int("--repetitions"), default=5,

@@ -143,6 +143,18 @@ def _extent(xa, ya):
     return (xa[0] - dx / 2, xa[-1] + dx / 2, ya[0] - dy / 2, ya[-1] + dy / 2)
 
 
+def _frame(ax, m, units: dict, boundary: str | None) -> None:
+    """The axes' labels with units, and the normal form's edge |q_u| = pi/2 dashed on the
+    axis named ``boundary``."""
+    for line, axis in ((ax.axvline, m.x_axis), (ax.axhline, m.y_axis)):
+        if axis.name == boundary:
+            for b in (-math.pi / 2, math.pi / 2):
+                if axis.lo <= b <= axis.hi:
+                    line(b, color="k", ls="--", lw=1)
+    ax.set_xlabel(f"{m.x_axis.name}(0) ({units.get(m.x_axis.name, '')})")
+    ax.set_ylabel(f"{m.y_axis.name}(0) ({units.get(m.y_axis.name, '')})")
+
+
 def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
              boundary: str | None = None) -> None:
     """Heat maps side by side: settling time where settled, red where diverged, grey where
@@ -167,14 +179,8 @@ def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
         ts = np.where(m.settled, m.settling_time_s, np.nan)
         im = ax.imshow(ts, origin="lower", extent=ext, aspect="auto", interpolation="nearest",
                        cmap="viridis", vmin=0.0, vmax=vmax)
-        for line, axis in ((ax.axvline, m.x_axis), (ax.axhline, m.y_axis)):
-            if axis.name == boundary:  # where the normal form ends: |q_u| = pi/2
-                for b in (-math.pi / 2, math.pi / 2):
-                    if axis.lo <= b <= axis.hi:
-                        line(b, color="k", ls="--", lw=1)
+        _frame(ax, m, units, boundary)
         ax.set_title(f"{m.controller}: {100 * m.settled_fraction:.1f} % settled", fontsize=9)
-        ax.set_xlabel(f"{m.x_axis.name}(0) ({units.get(m.x_axis.name, '')})")
-        ax.set_ylabel(f"{m.y_axis.name}(0) ({units.get(m.y_axis.name, '')})")
     fig.colorbar(im, ax=axes[0].tolist(), label="settling time (s); red: diverged, "
                  "grey: neither")
     fig.suptitle(title, fontsize=10)
@@ -282,17 +288,11 @@ def plot_roa_spread(spreads: list[RoaSpread], path, *, title: str, units: dict,
             (fx, ix), (fy, iy) = fine(xa), fine(ya)
             mask = (m.fraction == 1.0).astype(float)[np.ix_(iy, ix)]
             ax.contour(fx, fy, mask, levels=[0.5], colors="k", linewidths=1.2)
-        for line, axis in ((ax.axvline, m.x_axis), (ax.axhline, m.y_axis)):
-            if axis.name == boundary:
-                for b in (-math.pi / 2, math.pi / 2):
-                    if axis.lo <= b <= axis.hi:
-                        line(b, color="k", ls="--", lw=1)
+        _frame(ax, m, units, boundary)
         pp = m.per_plant
         ax.set_title(f"{m.controller}: {100 * m.robust_fraction:.1f} % on all {pp.size} "
                      f"plants\n(per plant {100 * pp.min():.0f}-{100 * pp.max():.0f} %)",
                      fontsize=9)
-        ax.set_xlabel(f"{m.x_axis.name}(0) ({units.get(m.x_axis.name, '')})")
-        ax.set_ylabel(f"{m.y_axis.name}(0) ({units.get(m.y_axis.name, '')})")
     fig.colorbar(im, ax=axes[0].tolist(), label="sampled plants that settle (%); black: "
                  "settles on all")
     fig.suptitle(title, fontsize=10)
