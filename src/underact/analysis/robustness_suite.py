@@ -373,6 +373,7 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     scores = result.scores()
     crit = [c.name for c in result.criteria] + ["overall"]
@@ -413,6 +414,7 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
                     label=name)
         ax.set_title(c.name, fontsize=9)
         ax.set_xlabel(c.level_label, fontsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.set_ylim(-5, 105)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
