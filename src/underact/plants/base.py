@@ -116,6 +116,21 @@ class ManipulatorPlant:
         qa_dd, qu_dd = self.accelerations(x, np.asarray(u, float), np.asarray(fd, float))
         return np.stack(np.broadcast_arrays(x[..., 1], qa_dd, x[..., 3], qu_dd), axis=-1)
 
+    def to_nlsys(self, name: str | None = None):
+        """The plant as a python-control ``NonlinearIOSystem``: states
+        :attr:`state_names`, inputs ``u`` (the actuated force or torque) and ``F_d`` (the
+        disturbance on the unactuated coordinate), the full state as output. Linearize it
+        with ``sys.linearize(np.zeros(4), [0, 0])`` (upright) or simulate it with
+        ``control.input_output_response``."""
+        import control
+
+        def update(t, x, u, params):
+            return self.dynamics(t, np.asarray(x, float), float(u[0]), float(u[1]))
+
+        return control.nlsys(update, None, states=list(self.state_names),
+                             inputs=[self.input_name, "F_d"], outputs=list(self.state_names),
+                             name=name or getattr(self.params, "name", type(self).__name__))
+
     def linearize(self) -> tuple[np.ndarray, np.ndarray]:
         """(A, B) of the linearization at the upright equilibrium x = 0, u = 0 (central
         differences of ``dynamics``)."""
