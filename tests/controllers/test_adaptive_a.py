@@ -134,3 +134,21 @@ def test_a_start_that_moves_is_not_biased(qube_entry, qube):
     np.testing.assert_allclose(np.asarray(t["final_a_hat_ratio"]), true.a / qube.a,
                                rtol=5e-3)
     assert np.all(t["settled"])
+
+
+def test_forgetting_lets_a_pulse_fade(qube_entry, qube):
+    """A push on the pendulum (the robustness suite's pulse) biases the unlimited-memory fit
+    of a (1.77 a_nom here); with forgetting at 3 1/s the estimate returns to its start once
+    at rest (on the nominal plant, its own a: 1.000)."""
+    from underact.disturbances.pulses import GaussianPulses
+
+    d = preset_design("tuned", qube_entry)
+    push = GaussianPulses(((2.0 * qube.disturbance_scale, 1.0, 0.08),))
+    x0 = np.array([0.0, 0.0, 0.2, 0.0])
+    ratios = []
+    for f in (0.0, 3.0):
+        c = FiniteTimeController(d.with_(a_forgetting=f), qube, warn=False)
+        t = ua.simulate([qube], c, x0, disturbance=[push], t_final=12.0)
+        ratios.append(float(np.asarray(t["final_a_hat_ratio"])[0]))
+    assert abs(ratios[0] - 1.0) > 0.2  # the push is kept
+    assert abs(ratios[1] - 1.0) < 1e-3

@@ -167,3 +167,26 @@ def test_saturation_hook_clips_both_sides_and_flags_them():
     for u, out, flag in ((-4.0, -1.5, 1.0), (-1.5, -1.5, 0.0), (-0.3, -0.3, 0.0),
                          (0.0, 0.0, 0.0), (1.2, 1.2, 0.0), (1.5, 1.5, 0.0), (7.0, 1.5, 1.0)):
         assert apply(0.0, u, x, c, d, p, c) == (out, flag), u
+
+
+def test_estimator_forgetting_matches_oracle(qube, qube_entry):
+    """The estimator's forgetting (R' = phi phi^T - f (R - prior I), b' = phi r - f (b -
+    b(0))) in the compiled law against the numpy oracle, a_factor 1.3 so that b(0) != 0."""
+    d = ua.preset_design("tuned", qube_entry).with_(a_factor=1.3, a_forgetting=0.7)
+    ctrl = FiniteTimeController(d, qube, warn=False)
+    rng = np.random.default_rng(11)
+    x = states(rng)
+    w = rng.normal(size=(len(x), ctrl.n_states)) * 5.0
+    m = d.rbf.n_weights
+    for i in range(len(x)):
+        g = rng.normal(size=(4, 4))
+        w[i, m + 5] = rng.uniform(0.0, 1.0)
+        w[i, m + 6:m + 22] = (np.eye(4) + g @ g.T).ravel()
+        w[i, m + 22:] = rng.normal(size=4) * 0.3
+    u, dw = ctrl.evaluate(0.0, x, w)
+    u_ref, dw_ref = ReferenceFiniteTime.of(ctrl).law(ctrl.normal_form.to_normal(x), w)
+    np.testing.assert_allclose(u, u_ref, rtol=1e-11, atol=1e-300)
+    np.testing.assert_allclose(dw, dw_ref, rtol=1e-11, atol=1e-14 * np.max(np.abs(dw_ref)))
+    # and the term is there: without forgetting the estimator's derivatives differ
+    _, dw0 = FiniteTimeController(d.with_(a_forgetting=0.0), qube, warn=False).evaluate(0.0, x, w)
+    assert np.max(np.abs(dw0[:, m + 6:] - dw[:, m + 6:])) > 1e-3

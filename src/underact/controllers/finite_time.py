@@ -64,6 +64,10 @@ class FiniteTimeDesign:
     a_estimator: float = 0.0
     a_estimator_prior: float = 0.01
     a_bounds: tuple = (0.5, 2.0)
+    # forgetting (1/s) of the estimator's least squares: R' = phi phi^T - f (R - prior I),
+    # b' = phi r - f (b - b(0)), so that old data (a disturbance's push) fades and, at rest,
+    # a_hat relaxes to its start; 0 = unlimited memory (the default)
+    a_forgetting: float = 0.0
 
     def __post_init__(self) -> None:
         b = np.asarray(self.beta, dtype=np.float64)
@@ -94,6 +98,9 @@ class FiniteTimeDesign:
         if not (math.isfinite(self.a_estimator_prior) and self.a_estimator_prior > 0):
             raise ConfigError(f"a_estimator_prior: must be finite and > 0, got "
                               f"{self.a_estimator_prior!r}")
+        if not (math.isfinite(self.a_forgetting) and self.a_forgetting >= 0):
+            raise ConfigError(f"a_forgetting: must be finite and >= 0 (1/s), got "
+                              f"{self.a_forgetting!r}")
         ab = tuple(float(v) for v in self.a_bounds)
         if not (len(ab) == 2 and all(math.isfinite(v) for v in ab) and 0 < ab[0] < ab[1]):
             raise ConfigError(f"a_bounds: must be two finite factors 0 < low < high, got "
@@ -130,7 +137,7 @@ class FiniteTimeDesign:
             "adaptive_law": self.adaptive_law, "leak": self.leak, "phi_min": self.phi_min,
             "theta_hat_max": self.theta_hat_max, "a_factor": self.a_factor,
             "a_estimator": self.a_estimator, "a_estimator_prior": self.a_estimator_prior,
-            "a_bounds": list(self.a_bounds),
+            "a_bounds": list(self.a_bounds), "a_forgetting": self.a_forgetting,
             "rbf": self.rbf.to_dict(),
         }
 
@@ -237,7 +244,7 @@ _H = layout("FiniteTime", ("sign", "beta_n_gain", "g_theta", "two_s", "literal",
                            # the scale of the gravity and centrifugal unknowns, a_hat's
                            # interval, the scratch offset of the corrected z
                            "lam_f", "a_nf", "a0", "g0", "k0", "d0", "s_g", "s_k", "a_lo",
-                           "a_hi", "o_zc"))
+                           "a_hi", "o_zc", "forget", "r0", "b0"))
 N_ESTIMATOR = 26  # filters (5) and exp(-lam t) (1), R (4 x 4), b (4)
 N_UNKNOWN = 4  # a, g0, k0 and the filters' start (see _estimate_a)
 _HS = len(_H)
@@ -292,6 +299,15 @@ def _estimate_a(z, w, p, dw, o, work):
         for j in range(4):
             dw[oR + 4 * i + j] = work[i] * work[j]
         dw[ob + i] = work[i] * r
+    fg = p[_H.forget]
+    if fg != 0.0:  # forgetting towards the start: R -> prior I, b -> b(0)
+        r0 = p[_H.r0]
+        for i in range(4):
+            for j in range(4):
+                dw[oR + 4 * i + j] -= fg * (w[oR + 4 * i + j] - (r0 if i == j else 0.0))
+        dw[ob] -= fg * (w[ob] - p[_H.b0])
+        for i in range(1, 4):
+            dw[ob + i] -= fg * w[ob + i]
     # delta = R^-1 b: Gaussian elimination with partial pivoting on [R | b] in work[4:24]
     m = 4
     for i in range(4):
@@ -556,6 +572,9 @@ class FiniteTimeController(ControllerBase):
             head |= self.estimator_constants()
         else:
             head |= dict.fromkeys(("a0", "g0", "k0", "d0", "s_g", "s_k", "a_lo", "a_hi"), 0.0)
+        r0 = d.a_estimator_prior
+        head |= {"forget": d.a_forgetting if self.adapts_a else 0.0, "r0": r0,
+                 "b0": r0 * (d.a_factor - 1.0)}
         centers = () if rbf.is_grid else rbf.centers_array().ravel()
         inv_q = np.concatenate([1.0 / g.q[:d.n], g.q[d.n:]])  # the law divides by none
         return pack_values(_H, head, extra=(g.scale, inv_q, g.beta_pow,

@@ -64,8 +64,11 @@ class ReferenceFiniteTime:
         g = ctrl.gains
         est = None
         if ctrl.adapts_a:
+            r0 = ctrl.design.a_estimator_prior
             est = {**ctrl.estimator_constants(), "a_nf": float(ctrl.normal_form.a),
-                   "lam": float(ctrl.design.a_estimator), "m1": ctrl.design.rbf.n_weights}
+                   "lam": float(ctrl.design.a_estimator), "m1": ctrl.design.rbf.n_weights,
+                   "forget": float(ctrl.design.a_forgetting), "r0": r0,
+                   "b0": r0 * (ctrl.design.a_factor - 1.0)}
         return cls(ctrl.design, g.scale, g.phi_n_sign, g.g_beta, g.g_theta, est)
 
     def estimate(self, z, w):
@@ -88,6 +91,12 @@ class ReferenceFiniteTime:
         phi = psi * np.array([c["a0"], c["s_g"], c["s_k"], c["a0"]])
         dR = phi[..., :, None] * phi[..., None, :]
         db = phi * r[..., None]
+        fg = c.get("forget", 0.0)
+        if fg:  # forgetting towards the start: R -> prior I, b -> b(0)
+            dR = dR - fg * (R - c["r0"] * np.eye(4))
+            b_start = np.zeros(4)
+            b_start[0] = c["b0"]
+            db = db - fg * (b - b_start)
         delta = np.linalg.solve(R, b[..., None])[..., 0]
         a_hat = np.clip(c["a0"] * (1.0 + delta[..., 0]), c["a_lo"], c["a_hi"])
         zc = z.copy()
