@@ -160,6 +160,46 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _run_on_mujoco(args) -> int:
+    """``run SCENARIO --physics mujoco``: the scenario's true plant on MuJoCo, the same
+    controller, disturbance and observers; the metrics printed like ``run``'s."""
+    import numpy as np
+
+    from .controllers.files import make_controller
+    from .disturbances.sine import SineDisturbance
+    from .physics.mujoco import simulate_mujoco
+
+    entry = plant_entry(args.plant)
+    if "model" in entry.options and args.model != "rigid":
+        raise UnderactError("--physics mujoco: MuJoCo simulates the rigid body; add --model "
+                            "rigid")
+    if args.out:
+        raise UnderactError("--out: not written for --physics mujoco (the metrics are printed)")
+    sc = entry.scenario(args.scenario)
+    options = {"model": args.model} if args.model else {}
+    nominal = entry.params(damping=args.damping, **options)
+    ctrl = make_controller(args.controller, args.plant, nominal, u_max=args.u_max)
+    amp = 1.0 if args.literal_disturbance and sc.has_disturbance else \
+        sc.disturbance_amplitude(nominal)
+    t0 = time.perf_counter()
+    r = simulate_mujoco(sc.true_params(nominal), np.asarray(sc.x0, float),
+                        t_final=sc.t_final if args.t_final is None else args.t_final,
+                        dt=args.dt, controller=ctrl, save_every=100,
+                        disturbance=SineDisturbance(amplitude=amp, omega=sc.omega))
+    row = {"scenario": sc.name, "controller": args.controller, **r.metrics}
+    print(format_table([row]))
+    print(f"physics: mujoco {_mujoco_version()}, the {args.plant} rigid body at dt = "
+          f"{args.dt:g} s, the controller's output held over each step "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _mujoco_version() -> str:
+    import mujoco
+
+    return mujoco.__version__
+
+
 def cmd_run(args) -> int:
     from .plotting import figure_states
     from .scenarios import run_scenario, simulate_from_config
@@ -170,7 +210,8 @@ def cmd_run(args) -> int:
             ("--dt", args.dt != 1e-4), ("--t-final", args.t_final is not None),
             ("--controller", args.controller != "tuned"), ("--u-max", args.u_max is not None),
             ("--damping", args.damping), ("--model", args.model is not None),
-            ("--literal-disturbance", args.literal_disturbance)) if set_]
+            ("--literal-disturbance", args.literal_disturbance),
+            ("--physics", args.physics != "underact")) if set_]
         if given:
             raise UnderactError(f"--config: replays a saved run exactly; {', '.join(given)} "
                                 f"cannot be given with it (edit the file, or run the scenario "
@@ -195,6 +236,8 @@ def cmd_run(args) -> int:
             raise UnderactError("run: give a SCENARIO or --config FILE")
         plant_entry(args.plant).scenario(args.scenario)
         _check_controllers([args.controller], args.plant)
+        if args.physics == "mujoco":
+            return _run_on_mujoco(args)
         res = run_scenario(args.scenario, plant=args.plant, controller=args.controller,
                            dt=args.dt, t_final=args.t_final, damping=args.damping,
                            model=args.model, progress=_progress(args),
@@ -753,6 +796,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "rigid body")
     s.add_argument("--literal-disturbance", action="store_true",
                    help="use the paper's literal F_d = 1 N·m sin 2t instead of 0.2 mgl")
+    s.add_argument("--physics", choices=("underact", "mujoco"), default="underact",
+                   help="which physics runs the plant (mujoco: the rigid body, --model rigid)")
     s.add_argument("--config", default=None, metavar="FILE",
                    help="re-run from a saved configuration (configs/*.json of reproduce)")
     s.add_argument("--out", default=None, help="write trajectory, config and a figure here")

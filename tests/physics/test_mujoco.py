@@ -105,3 +105,43 @@ def test_tuned_holds_the_qube_near_upright_on_mujoco():
                           controller=ctrl, save_every=100)
     assert not run.diverged
     assert np.abs(run.x[-10:, [0, 2]]).max() < 1e-3
+
+
+@pytest.mark.parametrize("name", ["lqr", "tuned"])
+def test_a_scenario_on_mujoco_gives_our_metrics(name):
+    """The same compiled observers on the MuJoCo loop: from paper-1's 60 degrees (tuned) and
+    near upright (LQR) on the rigid QUBE, MuJoCo (the law held over each 1e-4 s step) and
+    our RK4 loop give the same outcome and settling time within 5 ms, peak |u| and the
+    control energy within 2 %."""
+    import dataclasses
+
+    from underact.controllers.files import make_controller
+    from underact.disturbances.sine import SineDisturbance
+
+    entry = ua.plant_entry("qube-servo-2")
+    nom = entry.params(model="rigid")
+    sc = entry.scenario("paper-1" if name == "tuned" else "near-upright")
+    true = sc.true_params(nom)
+    ctrl = make_controller(name, "qube-servo-2", nom)
+    x0 = np.asarray(sc.x0, float)
+    ours = ua.simulate([true], ctrl, x0, t_final=4.0).run(0).metrics
+    mj = simulate_mujoco(true, x0, t_final=4.0, controller=ctrl,
+                         disturbance=SineDisturbance(0.0), save_every=1000).metrics
+    assert dataclasses.is_dataclass(nom)
+    assert mj["settled"] == ours["settled"] is True
+    assert mj["settling_time_s"] == pytest.approx(ours["settling_time_s"], abs=5e-3)
+    for k in ("peak_abs_u", "control_energy"):
+        assert mj[k] == pytest.approx(ours[k], rel=0.02), k
+    if name == "tuned":
+        assert mj["final_a_hat_ratio"] == pytest.approx(ours["final_a_hat_ratio"], rel=1e-3)
+
+
+def test_cli_run_on_mujoco(capsys):
+    from underact.cli import main
+
+    assert main(["run", "near-upright", "--controller", "lqr", "--model", "rigid", "--physics",
+                 "mujoco", "--t-final", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "physics: mujoco" in out and "near-upright" in out
+    assert main(["run", "near-upright", "--physics", "mujoco"]) == 2
+    assert "--model rigid" in capsys.readouterr().err

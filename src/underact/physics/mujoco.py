@@ -68,16 +68,21 @@ def mass_matrix(params, q, *, eps: float = EPS) -> np.ndarray:
 
 
 class MujocoRun:
-    """A run on MuJoCo: times ``t`` (s), plant states ``x`` (n, 4), inputs ``u`` (n,), and
-    ``diverged`` with its time and reason (the normal form's domain or a non-finite state)."""
+    """A run on MuJoCo: times ``t`` (s), plant states ``x`` (n, 4), inputs ``u`` (n,),
+    ``diverged`` with its time and reason (the normal form's domain or a non-finite state),
+    and ``metrics``: the observers' columns, the same compiled observers as
+    :func:`underact.simulate` runs."""
 
-    def __init__(self, t, x, u, diverged=False, divergence_time_s=math.nan, reason=None):
+    def __init__(self, t, x, u, diverged=False, divergence_time_s=math.nan, reason=None,
+                 metrics=None):
         self.t, self.x, self.u = t, x, u
         self.diverged, self.divergence_time_s, self.reason = diverged, divergence_time_s, reason
+        self.metrics = dict(metrics or {})
 
 
 def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=None,
                     u=None, disturbance=None, sensor=None, elements: tuple = (),
+                    observers: tuple | None = None, stop_on_settle: bool = False,
                     save_every: int = 1, eps: float = EPS) -> MujocoRun:
     """Run the plant on MuJoCo from ``x0 = [q_a, q_a', q_u, q_u']`` for ``t_final`` s.
 
@@ -87,8 +92,10 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
     disturbance, or a callable), held over each step. ``sensor`` and ``elements`` are the
     same parts as :func:`underact.simulate` takes (a controller's own elements included),
     run through their own compiled hooks at the start of every step: no second copy of
-    them. A controlled run stops when the state leaves the controller's normal-form domain
-    or stops being finite.
+    them. ``observers`` (default: the standard metrics) run through their compiled hooks
+    on [x, w] after every step, as in the kernel. A controlled run stops when the state
+    leaves the controller's normal-form domain or stops being finite, or once settled with
+    ``stop_on_settle``.
     """
     mujoco = _mujoco()
     if controller is not None and u is not None:
@@ -139,9 +146,20 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             to_normal(x, nf_p, z)
             uk = law(t, x, z, np.ascontiguousarray(wk), p, dw, scratch)
             return uk, dw.copy()
+    from ..observers.standard import ObserverContext, default_observers
+    from ..simulation.simulate import RunInfo
+
+    model = plant_for(params)
+    obs = tuple(observers) if observers is not None else default_observers(
+        stop_on_settle=stop_on_settle)
+    ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(model.state_names),
+                          position_indices=tuple(model.position_indices))
+    o_hooks = [(o.hooks["start"], o.hooks["update"], np.asarray(o.packed(ctx), float),
+                np.array(o.initial(ctx), float)) for o in obs]
     ts, xs, us = [], [], []
-    diverged, t_div, reason = False, math.nan, None
+    diverged, t_div, reason, stopped = False, math.nan, None, False
     x = np.empty(4)
+    t_reached = 0.0
 
     for k in range(n_steps + 1):
         t = k * dt
@@ -161,18 +179,33 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
                     diverged, t_div, reason = True, t, "left the normal form's domain"
                     break
             uk, k1 = call(t, y, w)
-            for sample, apply, e_p, e_d in elems:
-                sample(k, t, uk, x, c_empty, e_d, e_p)
-                uk, _ = apply(t, uk, x, c_empty, e_d, e_p, c_empty)
         elif u is not None:
             uk = float(u(t))
         else:
             uk = 0.0
+        u_cmd, flag = float(uk), 0.0
+        for sample, apply, e_p, e_d in elems:
+            sample(k, t, uk, x, c_empty, e_d, e_p)
+            uk, f = apply(t, uk, x, c_empty, e_d, e_p, c_empty)
+            flag = max(flag, f)
+        X = np.concatenate([x, w]) if law is not None else x.copy()
+        t_reached = t
+        if k == 0:
+            for start, _, o_p, acc in o_hooks:
+                start(acc, o_p, 0.0, X, float(uk), u_cmd, flag)
+        else:
+            for _, update, o_p, acc in o_hooks:
+                if update(acc, o_p, t, dt, X, float(uk), u_cmd, flag):
+                    stopped = True
         if k % save_every == 0 or k == n_steps:
             ts.append(t)
             xs.append(x.copy())
             us.append(float(uk))
-        if k == n_steps:
+        if k == n_steps or stopped:
+            if stopped and (not ts or ts[-1] != t):
+                ts.append(t)
+                xs.append(x.copy())
+                us.append(float(uk))
             break
         if law is not None and w.size:  # RK4 on w with x (or y) held over the step
             k2 = call(t + dt / 2, y, w + dt / 2 * k1)[1]
@@ -184,4 +217,18 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         if disturbance is not None:
             d.qfrc_applied[1] = float(disturbance(t))
         mujoco.mj_step(m, d)
-    return MujocoRun(np.array(ts), np.array(xs), np.array(us), diverged, t_div, reason)
+    info = RunInfo(dt=dt, t_end=n_steps * dt, t_reached=t_reached, diverged=diverged,
+                   stopped_early=stopped, state_names=ctx.state_names,
+                   position_indices=ctx.position_indices)
+    metrics = {}
+    for o, (_, _, _, acc) in zip(obs, o_hooks, strict=True):
+        metrics.update(o.columns(acc, info))
+    metrics = {k: (None if isinstance(v, float) and math.isnan(v) else v)
+               for k, v in metrics.items()}
+    if law is not None and not diverged:
+        metrics.update(controller.final_metrics(w))
+    metrics.update({"diverged": bool(diverged), "divergence_reason": reason,
+                    "divergence_time_s": float(t_div) if diverged else None,
+                    "t_reached": t_reached})
+    return MujocoRun(np.array(ts), np.array(xs), np.array(us), diverged, t_div, reason,
+                     metrics)
