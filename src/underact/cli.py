@@ -285,7 +285,10 @@ def cmd_list(args) -> int:
         for sc in e.scenarios.values():
             print(f"      {sc.name:18s} {sc.description}")
     print("controllers (--controller, or a .toml design file):")
-    for name in default_controllers():
+    from .registry import controller_names
+
+    shown = default_controllers()
+    for name in shown + [n for n in controller_names() if n not in shown]:
         print(f"  {name:16s} {controller_entry(name).description}")
     return 0
 
