@@ -543,7 +543,8 @@ def cmd_hardware_check(args) -> int:
 
     entry = plant_entry(args.plant)
     scenarios = args.scenarios or ["near-upright"] + [
-        s for s in ("paper-1", "large-angle") if s in entry.scenarios]
+        s for s in ("paper-1", "large-angle") if s in entry.scenarios] + [
+        s for s, sc in entry.scenarios.items() if sc.swing_up]
     for sc in scenarios:
         entry.scenario(sc)
     from .registry import controller_names
@@ -964,8 +965,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(encoders, filtered velocities, a sampled controller, the motor and "
                         "its amplifier, damping), on our plant and on MuJoCo")
     hw.add_argument("scenarios", nargs="*", metavar="SCENARIO",
-                    help="starts to run (default: near-upright and the plant's 60 degree "
-                         "start, paper-1 or large-angle)")
+                    help="starts to run (default: near-upright, the plant's 60 degree "
+                         "start, paper-1 or large-angle, and swing-up where it has one)")
     hw.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     hw.add_argument("--controller", action="append", metavar="NAME",
                     help="controller name or .toml design, repeatable (default: all)")

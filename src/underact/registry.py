@@ -46,6 +46,9 @@ class Scenario:
     disturbance_rel: float = 0.0
     disturbance_abs: float | None = None
     omega: float = 2.0  # rad/s
+    # start outside the normal form's domain: an energy swing-up with a catch is in charge
+    # until the balancing controller takes over (underact.elements.swing_up)
+    swing_up: bool = False
 
     def true_params(self, nominal):
         """The simulated (true) plant parameters: the nominal ones times the scenario's factors."""

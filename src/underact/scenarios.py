@@ -77,8 +77,16 @@ def run_scenario(
     amp = sc.disturbance_amplitude(nominal)
     if literal_disturbance and sc.has_disturbance:
         amp = 1.0
+    elements = tuple(elements)
+    if sc.swing_up:  # the swing-up and catch first, at the motor's stall torque
+        from .elements.swing_up import swing_up_for
+
+        if entry.motor is None:
+            raise ConfigError(f"scenario {sc.name}: the swing-up needs the plant's motor "
+                              f"(its stall torque); {plant} names none")
+        elements = (swing_up_for(nominal, u_max=entry.motor.stall),) + elements
     table = simulate(sc.true_params(nominal), ctrl, np.asarray(sc.x0, float),
-                     elements=tuple(elements),
+                     elements=elements,
                      disturbance=SineDisturbance(amplitude=amp, omega=sc.omega),
                      t_final=sc.t_final if t_final is None else t_final, dt=dt,
                      save_every=save_every, progress=progress,

@@ -113,12 +113,18 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
     save = max(1, round(loop.sensor.period / dt))
     rows = []
     for sc_name in scenarios:
-        x0 = np.asarray(entry.scenario(sc_name).x0, float)
+        sc = entry.scenario(sc_name)
+        x0 = np.asarray(sc.x0, float)
+        elements = loop.elements
+        if sc.swing_up:  # the swing-up and catch ahead of the hold and the motor
+            from ..elements.swing_up import swing_up_for
+
+            elements = (swing_up_for(nominal, u_max=entry.motor.stall),) + elements
         for name, ctrl in zip(controllers, ctrls, strict=True):
             for ph in physics:
                 if ph == "underact":
                     r = simulate([loop.true_plant], ctrl, x0, sensor=loop.sensor,
-                                 elements=loop.elements, t_final=t_final, dt=dt,
+                                 elements=elements, t_final=t_final, dt=dt,
                                  save_every=save).run(0)
                     m = r.metrics
                     row = _summarize(r.t, r.x, r.u, bool(m["diverged"]),
@@ -134,7 +140,7 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
 
                     r = simulate_mujoco(loop.true_plant, x0, t_final=t_final, dt=dt,
                                         controller=ctrl, sensor=loop.sensor,
-                                        elements=loop.elements, save_every=save)
+                                        elements=elements, save_every=save)
                     volts_cmd = loop.motor.volts(r.u, r.x[:, 1])
                     row = _summarize(r.t, r.x, r.u, r.diverged, r.reason,
                                      r.divergence_time_s, loop, t_final,

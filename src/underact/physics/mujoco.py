@@ -126,6 +126,8 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
                               f"state, which the MuJoCo loop does not integrate")
         elems.append((e.hooks["sample"], e.hooks["apply"], np.asarray(e.packed(dt=dt), float),
                       np.array(e.initial_discrete(), float)))
+    gates = [i for i, e in enumerate(elements) if getattr(e, "gates_controller", False)]
+    gate = gates[0] if gates else None
     c_empty = np.zeros(0)
     if sensor is not None:
         if controller is None:
@@ -167,25 +169,30 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         if not np.all(np.isfinite(x)):
             diverged, t_div, reason = True, t, "state not finite"
             break
-        if law is not None and not in_domain(x, nf_p):
+        y = x
+        if law is not None and sensor is not None:
+            measure(k, t, x, s_d, s_p)
+            y = s_d[:4].copy()
+        active = True
+        if gate is not None:  # the switching element decides first (as in the kernel)
+            g_sample, _, g_p, g_d = elems[gate]
+            g_sample(k, t, 0.0, x, c_empty, g_d, g_p)
+            active = g_d[0] != 0.0
+        if law is not None and active and not (in_domain(x, nf_p) and in_domain(y, nf_p)):
             diverged, t_div, reason = True, t, "left the normal form's domain"
             break
-        if law is not None:
-            y = x
-            if sensor is not None:
-                measure(k, t, x, s_d, s_p)
-                y = s_d[:4].copy()
-                if not in_domain(y, nf_p):
-                    diverged, t_div, reason = True, t, "left the normal form's domain"
-                    break
+        if law is not None and active:
             uk, k1 = call(t, y, w)
+        elif law is not None:  # the controller rests: u_cmd = 0, its state held
+            uk, k1 = 0.0, np.zeros_like(w)
         elif u is not None:
             uk = float(u(t))
         else:
             uk = 0.0
         u_cmd, flag = float(uk), 0.0
-        for sample, apply, e_p, e_d in elems:
-            sample(k, t, uk, x, c_empty, e_d, e_p)
+        for i, (sample, apply, e_p, e_d) in enumerate(elems):
+            if i != gate:
+                sample(k, t, uk, x, c_empty, e_d, e_p)
             uk, f = apply(t, uk, x, c_empty, e_d, e_p, c_empty)
             flag = max(flag, f)
         X = np.concatenate([x, w]) if law is not None else x.copy()
@@ -207,7 +214,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
                 xs.append(x.copy())
                 us.append(float(uk))
             break
-        if law is not None and w.size:  # RK4 on w with x (or y) held over the step
+        if law is not None and w.size and active:  # RK4 on w with x (or y) held
             k2 = call(t + dt / 2, y, w + dt / 2 * k1)[1]
             k3 = call(t + dt / 2, y, w + dt / 2 * k2)[1]
             k4 = call(t + dt, y, w + dt * k3)[1]

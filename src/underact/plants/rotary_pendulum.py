@@ -335,6 +335,8 @@ SCENARIOS = {
                  "amplitude)", PAPER_X0, perturbation=_PAPER1, disturbance_abs=1.0),
         Scenario("near-upright", "uncertain plant, phi(0) = 0.2 rad (the robust case)",
                  (0.0, 0.0, 0.2, 0.0), perturbation=_PAPER1),
+        Scenario("swing-up", "nominal plant hanging at rest (phi = pi): energy swing-up, "
+                 "then the controller catches it", (0.0, 0.0, math.pi, 0.0), swing_up=True),
     )
 }
 

@@ -60,6 +60,7 @@ class KernelSpec:
     elements: tuple = ()  # Hooks with "sample", "apply"
     observers: tuple = ()  # Hooks with "start", "update"
     sensors: tuple = ()  # at most one: Hooks with "measure" (the controller sees its output)
+    gate: int = -1  # index of the element whose d[0] switches the controller on (-1: none)
 
     def hook_functions(self) -> dict:
         """The injected globals: name in the generated source -> dispatcher."""
@@ -269,26 +270,46 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                                 fastmath="{" + ", ".join(repr(f) for f in sorted(FASTMATH)) + "}",
                                 x_end=s.x_end)
     body = []
+    g = spec.gate
+    if g >= 0 and spec.controller is None:
+        raise ValueError("a gating element needs a controller")
     if spec.controller is not None:
         body += [
             f"    w = X[LAY[{s.x_end}]:LAY[{s.w_end}]]",
             f"    dw = dX[LAY[{s.x_end}]:LAY[{s.w_end}]]",
-            "    if not NF_IN_DOMAIN(x, pnf):",
-            "        return 0.0, 0.0, 0.0, 1",
         ]
         if spec.sensors:  # the controller sees the measured state y, held between samples
             body += [
                 "    if sample:",
                 "        S0_MEASURE(k, t, x, ds0, ps0)",
                 f"    y = ds0[0:LAY[{s.x_end}]]",
-                "    if not NF_IN_DOMAIN(y, pnf):",
-                "        return 0.0, 0.0, 0.0, 1",
             ]
         else:
             body.append("    y = x")
+        ind = "    "
+        if g >= 0:  # the gating element decides first whether the controller acts
+            c_lo = s.w_end if g == 0 else s.c_end[g - 1]
+            body += [
+                "    if sample:",
+                f"        E{g}_SAMPLE(k, t, 0.0, x, X[LAY[{c_lo}]:LAY[{s.c_end[g]}]], d{g}, "
+                f"pe{g})",
+                f"    if d{g}[0] == 0.0:  # not in charge: the controller rests",
+                "        for j in range(dw.shape[0]):",
+                "            dw[j] = 0.0",
+                "        u_cmd = 0.0",
+                "    else:",
+            ]
+            ind = "        "
         body += [
-            "    NF_TO_NORMAL(y, pnf, z)",
-            "    u_cmd = CTRL_LAW(t, y, z, w, pc, dw, sc)",
+            f"{ind}if not NF_IN_DOMAIN(x, pnf):",
+            f"{ind}    return 0.0, 0.0, 0.0, 1",
+        ]
+        if spec.sensors:
+            body += [f"{ind}if not NF_IN_DOMAIN(y, pnf):",
+                     f"{ind}    return 0.0, 0.0, 0.0, 1"]
+        body += [
+            f"{ind}NF_TO_NORMAL(y, pnf, z)",
+            f"{ind}u_cmd = CTRL_LAW(t, y, z, w, pc, dw, sc)",
         ]
     else:
         body.append("    u_cmd = 0.0")
@@ -298,8 +319,11 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
         body += [
             f"    c{i} = X[LAY[{c_prev}]:LAY[{s.c_end[i]}]]",
             f"    dc{i} = dX[LAY[{c_prev}]:LAY[{s.c_end[i]}]]",
-            "    if sample:",
-            f"        E{i}_SAMPLE(k, t, u, x, c{i}, d{i}, pe{i})",
+        ]
+        if i != g:  # the gating element sampled before the controller
+            body += ["    if sample:",
+                     f"        E{i}_SAMPLE(k, t, u, x, c{i}, d{i}, pe{i})"]
+        body += [
             f"    u, f{i} = E{i}_APPLY(t, u, x, c{i}, d{i}, pe{i}, dc{i})",
             f"    if f{i} > flag:",
             f"        flag = f{i}",

@@ -221,6 +221,12 @@ def simulate(
         settle_tol=settle_tol, settle_hold=settle_hold, residual_window=residual_window,
         stop_on_settle=stop_on_settle)
 
+    gates = [i for i, e in enumerate(elems_per_run[0]) if getattr(e, "gates_controller", False)]
+    if len(gates) > 1:
+        raise ConfigError("elements: at most one element may switch the controller on and off")
+    gate = gates[0] if gates else -1
+    if gate >= 0 and elems_per_run[0][gate].n_continuous:
+        raise ConfigError("elements: a switching element cannot have continuous state")
     nfs = [None] * B
     if closed:
         _same_type("controller", inner)
@@ -228,7 +234,7 @@ def simulate(
         nfs = [c.normal_form for c in inner]
         _same_type("normal form", nfs)
         for b, nf in enumerate(nfs):
-            if not bool(nf.in_domain(x0[b])):
+            if gate < 0 and not bool(nf.in_domain(x0[b])):
                 nf.check_domain(x0[b], "x0" if B == 1 else f"x0 (run {b})")
                 raise NormalFormError(f"x0: run {b} is outside the normal form's domain")
         n_w = {c.n_states for c in inner}
@@ -289,7 +295,7 @@ def simulate(
                         controller=type(inner[0]).hooks if closed else None,
                         elements=tuple(type(e).hooks for e in elems_per_run[0]),
                         observers=tuple(type(o).hooks for o in obs),
-                        sensors=(type(sensors[0]).hooks,) if has_sensor else ())
+                        sensors=(type(sensors[0]).hooks,) if has_sensor else (), gate=gate)
     kern = K.build_kernel(spec)
     s = kern.slots
     LAY = np.zeros(s.size, dtype=np.int64)
@@ -397,6 +403,12 @@ def simulate(
                     "divergence_reason": reason})
         for i, o in enumerate(obs):
             row.update(o.columns(ACC[b, a_bounds[i]:a_bounds[i + 1]], info))
+        d_lo = ds[0].shape[1] if ds else 0
+        for i, e in enumerate(elems_per_run[b]):  # an element may report its own columns
+            d_hi = d_lo + de[i].shape[1]
+            if hasattr(e, "columns"):
+                row.update(e.columns(D[b, d_lo:d_hi]))
+            d_lo = d_hi
         if closed:
             fm = inner[b].final_metrics(X[b, nx:nx + n_w])
             row.update({k: (np.nan if diverged else v) for k, v in fm.items()})

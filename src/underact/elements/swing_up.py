@@ -1,0 +1,160 @@
+"""Energy swing-up and a catch: the pendulum is pumped up from hanging, and the balancing
+controller takes over inside a catch region, with hysteresis.
+
+In charge (mode 0), the element drives the plant itself with the energy law of Quanser's
+QUBE examples, written for a torque or force:
+
+    u = sat(k_e (E - E_r) sign(q_u' cos q_u), u_max),   E = J_p q_u'^2 / 2 + m g l (cos q_u - 1)
+
+(q_u = 0 upright, so E = 0 is the upright at rest and -2 m g l the hanging rest; J_p is the
+pendulum's inertia about its pivot, J + m l^2). A push from the arm changes the pendulum's
+energy at the rate -m l L cos(q_u) q_u' q_a'' (rotary pendulum; the cart-pole likewise),
+so this sign pumps energy in while E < E_r and out above it. From exactly at rest, where
+the law gives 0, the element pushes with +u_max until the pendulum moves.
+
+The balancing controller rests (its law is not evaluated and its state is held) while
+the swing-up is in charge, so the run does not stop at |q_u| = pi/2. At a sample instant
+the element hands over (mode 1) once |q_u| < ``catch_in``, and takes charge again if
+|q_u| > ``catch_out`` (> catch_in: the hysteresis). It reads the plant's true state and its
+unwrapped angle: a pendulum that arrives upright at 2 pi is not caught there; it falls
+back and is caught at 0. It logs the first catch time and up to eight switch times
+(``columns``: ``catch_time_s``, ``switches``, ``switch_times_s``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..parts import Hooks, check_real, hook, layout, pack_values
+from ..registry import register_kind
+
+__all__ = ["SwingUpCatch", "swing_up_for"]
+
+_P = layout("SwingUp", ("J_p", "mgl", "k_e", "E_r", "u_max", "catch_in", "catch_out", "iu",
+                        "ivu"))
+_N_LOG = 8  # switch times kept
+# discrete state: [mode, n_switches, first catch time, switch times (8)]
+
+
+@hook
+def _sample(k, t, u, x, c, d, p):
+    q = x[int(p[_P.iu])]
+    if d[0] == 0.0:
+        if abs(q) < p[_P.catch_in]:
+            d[0] = 1.0
+            n = int(d[1])
+            if n < _N_LOG:
+                d[3 + n] = t
+            if n == 0:  # the first switch is the first catch (the swing-up starts in charge)
+                d[2] = t
+            d[1] = n + 1
+    elif abs(q) > p[_P.catch_out]:
+        d[0] = 0.0
+        n = int(d[1])
+        if n < _N_LOG:
+            d[3 + n] = t
+        d[1] = n + 1
+
+
+@hook
+def _apply(t, u, x, c, d, p, dc):
+    if d[0] != 0.0:
+        return u, 0.0
+    q = x[int(p[_P.iu])]
+    qd = x[int(p[_P.ivu])]
+    e = 0.5 * p[_P.J_p] * qd * qd + p[_P.mgl] * (math.cos(q) - 1.0)
+    s = qd * math.cos(q)
+    um = p[_P.u_max]
+    if s == 0.0:
+        return um, 0.0  # at rest: a push starts the swing
+    v = p[_P.k_e] * (e - p[_P.E_r]) * (1.0 if s > 0.0 else -1.0)
+    if v > um:
+        v = um
+    elif v < -um:
+        v = -um
+    return v, 0.0
+
+
+@register_kind
+@dataclass(frozen=True)
+class SwingUpCatch:
+    """The swing-up and the catch (see the module docstring). ``J_p`` (kg m^2) and ``mgl``
+    (N m) of the nominal pendulum, ``k_e`` (input units per J), ``E_r`` (J, default 0: the
+    upright), ``u_max`` (input units), the catch angles (rad); the unactuated angle and its
+    velocity at state indices 2 and 3."""
+
+    J_p: float
+    mgl: float
+    k_e: float
+    u_max: float
+    E_r: float = 0.0
+    catch_in: float = 0.3
+    catch_out: float = 0.6
+    hooks = Hooks({"sample": _sample, "apply": _apply})
+    kind = "swing-up-catch"
+    n_continuous = 0
+    n_discrete = 3 + _N_LOG
+    gates_controller = True
+
+    def __post_init__(self) -> None:
+        for f in ("J_p", "mgl", "k_e", "u_max"):
+            check_real("swing-up ", f, getattr(self, f), lo=0.0, lo_open=True)
+        check_real("swing-up ", "E_r", self.E_r)
+        check_real("swing-up ", "catch_in", self.catch_in, lo=0.0, lo_open=True,
+                   hi=math.pi / 2)
+        check_real("swing-up ", "catch_out", self.catch_out, lo=0.0, lo_open=True,
+                   hi=math.pi / 2)
+        if not self.catch_out > self.catch_in:
+            raise ConfigError(f"swing-up catch_out: must exceed catch_in ({self.catch_in:g} "
+                              f"rad) for hysteresis, got {self.catch_out!r}")
+
+    def packed(self, *, dt: float) -> np.ndarray:
+        """The law's constants and the catch angles (``dt`` is not used)."""
+        return pack_values(_P, {"J_p": self.J_p, "mgl": self.mgl, "k_e": self.k_e,
+                                "E_r": self.E_r, "u_max": self.u_max,
+                                "catch_in": self.catch_in, "catch_out": self.catch_out,
+                                "iu": 2.0, "ivu": 3.0})
+
+    def initial_discrete(self) -> np.ndarray:
+        """Swing-up in charge, no switch yet, no catch (NaN)."""
+        d = np.zeros(3 + _N_LOG)
+        d[2] = math.nan
+        d[3:] = math.nan
+        return d
+
+    def columns(self, d) -> dict:
+        """``catch_time_s`` (NaN: never caught), ``switches`` and ``switch_times_s`` (the
+        first eight), ``balancing_at_end``."""
+        n = int(d[1])
+        return {"catch_time_s": float(d[2]), "switches": n,
+                "switch_times_s": [float(v) for v in d[3:3 + min(n, _N_LOG)]],
+                "balancing_at_end": bool(d[0] != 0.0)}
+
+    def energy(self, x) -> np.ndarray:
+        """E of the module docstring at states x (..., 4)."""
+        x = np.asarray(x, float)
+        return 0.5 * self.J_p * x[..., 3] ** 2 + self.mgl * (np.cos(x[..., 2]) - 1.0)
+
+    def to_dict(self) -> dict:
+        """``kind`` and every field: what :meth:`from_dict` reads."""
+        return {"kind": self.kind, "J_p": self.J_p, "mgl": self.mgl, "k_e": self.k_e,
+                "u_max": self.u_max, "E_r": self.E_r, "catch_in": self.catch_in,
+                "catch_out": self.catch_out}
+
+    @classmethod
+    def from_dict(cls, d: dict, nominal=None) -> SwingUpCatch:
+        """The element of :meth:`to_dict` (``nominal`` is not used)."""
+        return cls(**{k: v for k, v in d.items() if k != "kind"})
+
+
+def swing_up_for(nominal, u_max: float, *, saturate_below: float = 0.2, **kw) -> SwingUpCatch:
+    """The swing-up for a plant's nominal parameters (J, m, l, g): J_p = J + m l^2, and
+    k_e so that the push saturates while |E - E_r| > ``saturate_below`` m g l."""
+    J_p = nominal.J + nominal.m * nominal.l ** 2
+    mgl = nominal.m * nominal.g * nominal.l
+    return SwingUpCatch(J_p=J_p, mgl=mgl, k_e=u_max / (saturate_below * mgl), u_max=u_max,
+                        **kw)
