@@ -150,6 +150,10 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
                     # sampled at f_s: the fraction of samples at the amplifier's limit
                     row["fraction_saturated"] = float(np.mean(
                         np.abs(volts_cmd) >= loop.motor.true.v_max * (1 - 1e-9)))
+                if sc.swing_up:  # when the controller took over, and how often it switched
+                    src = m if ph == "underact" else r.metrics
+                    row["catch_time_s"] = src.get("catch_time_s")
+                    row["switches"] = src.get("switches")
                 rows.append({"plant": plant, "physics": ph, "scenario": sc_name,
                              "controller": name, **row})
                 if progress:

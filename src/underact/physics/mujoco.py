@@ -232,6 +232,9 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         metrics.update(o.columns(acc, info))
     metrics = {k: (None if isinstance(v, float) and math.isnan(v) else v)
                for k, v in metrics.items()}
+    for e, (_, _, _, e_d) in zip(elements, elems, strict=True):  # an element's own columns
+        if hasattr(e, "columns"):
+            metrics.update(e.columns(e_d))
     if law is not None and not diverged:
         metrics.update(controller.final_metrics(w))
     metrics.update({"diverged": bool(diverged), "divergence_reason": reason,
