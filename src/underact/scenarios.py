@@ -10,6 +10,8 @@ paper-1            uncertain plant (fixed factors), no disturbance,
 paper-2            paper-1 plus F_d = A sin(2t), A = 0.2 m g l (nominal)
 paper-2-literal    paper-1 plus the paper's literal F_d = 1 N m sin(2t)
 near-upright       uncertain plant, x(0) = [0, 0, 0.2, 0], 10 s: the robust case
+swing-up           nominal plant hanging at rest, x(0) = [0, 0, pi, 0]: an energy
+                   swing-up (``SwingUpCatch``) in charge until the controller catches
 =================  ==============================================================
 """
 
