@@ -31,6 +31,16 @@ def states(rng, n=60):
     return rng.uniform(-1, 1, size=(n, 4)) * np.array([1.0, 8.0, 1.2, 8.0])
 
 
+def reachable_estimator_state(w, m, rng) -> None:
+    """Estimator states (after the m RBF weights) that integration can reach, in place:
+    exp(-lam t) in [0, 1], R = prior I + a Gram matrix, b small."""
+    for i in range(len(w)):
+        g = rng.normal(size=(4, 4))
+        w[i, m + 5] = rng.uniform(0.0, 1.0)  # exp(-lam t)
+        w[i, m + 6:m + 22] = (np.eye(4) + g @ g.T).ravel()
+        w[i, m + 22:] = rng.normal(size=4) * 0.3
+
+
 FT_OPTIONS = list(itertools.product(("abs-2s", "literal"), (0.0, 0.7), (True, False),
                                     ("grid", "general"), (None, 0.0)))
 
@@ -50,13 +60,8 @@ def test_finite_time_law_matches_oracle(qube, qube_entry, law, leak, scaling, ce
     rng = np.random.default_rng(hash((law, leak, scaling, centres, tau)) % 2**32)
     x = states(rng)
     w = rng.normal(size=(len(x), ctrl.n_states)) * 5.0
-    if ctrl.adapts_a:  # an estimator state that integration can reach: R = prior I + Gram
-        m = d.rbf.n_weights
-        for i in range(len(x)):
-            g = rng.normal(size=(4, 4))
-            w[i, m + 5] = rng.uniform(0.0, 1.0)  # exp(-lam t)
-            w[i, m + 6:m + 22] = (np.eye(4) + g @ g.T).ravel()
-            w[i, m + 22:] = rng.normal(size=4) * 0.3
+    if ctrl.adapts_a:
+        reachable_estimator_state(w, d.rbf.n_weights, rng)
     u, dw = ctrl.evaluate(0.0, x, w)
     u_ref, dw_ref = ReferenceFiniteTime.of(ctrl).law(ctrl.normal_form.to_normal(x), w)
     np.testing.assert_allclose(u, u_ref, rtol=1e-11, atol=1e-300)
@@ -178,11 +183,7 @@ def test_estimator_forgetting_matches_oracle(qube, qube_entry):
     x = states(rng)
     w = rng.normal(size=(len(x), ctrl.n_states)) * 5.0
     m = d.rbf.n_weights
-    for i in range(len(x)):
-        g = rng.normal(size=(4, 4))
-        w[i, m + 5] = rng.uniform(0.0, 1.0)
-        w[i, m + 6:m + 22] = (np.eye(4) + g @ g.T).ravel()
-        w[i, m + 22:] = rng.normal(size=4) * 0.3
+    reachable_estimator_state(w, m, rng)
     u, dw = ctrl.evaluate(0.0, x, w)
     u_ref, dw_ref = ReferenceFiniteTime.of(ctrl).law(ctrl.normal_form.to_normal(x), w)
     np.testing.assert_allclose(u, u_ref, rtol=1e-11, atol=1e-300)
