@@ -62,13 +62,21 @@ def _worktree(ref: str, where: Path) -> Path:
     return where
 
 
+def _code_for(src: Path) -> str:
+    """The workload in that version's own API: ``ua.simulate`` once the core was built from
+    parts (underact/simulation/simulate.py), ``simulate_batch`` before."""
+    return _NEW if (src / "underact" / "simulation" / "simulate.py").exists() else _OLD
+
+
 def _time(src: Path, code: str, cache: Path, threads: int | None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), UNDERACT_CACHE_DIR=str(cache),
                NUMBA_CACHE_DIR=str(cache / "numba"))
     if threads:
         env["NUMBA_NUM_THREADS"] = str(threads)
     p = subprocess.run([sys.executable, "-c", "import json\n" + code], env=env,
-                       capture_output=True, text=True, check=True)
+                       capture_output=True, text=True)
+    if p.returncode:
+        raise SystemExit(f"the workload failed at {src}:\n{p.stderr[-2000:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -87,7 +95,8 @@ def main() -> None:
         base = _worktree(args.base, tmp / "base")
         new = ROOT if args.new is None else _worktree(args.new, tmp / "new")
         try:
-            sides = {"base": (base / "src", _OLD), "new": (new / "src", _NEW)}
+            sides = {"base": (base / "src", _code_for(base / "src")),
+                     "new": (new / "src", _code_for(new / "src"))}
             rates = {"base": [], "new": []}
             for rep in range(args.repeats):
                 for name, (src, code) in sides.items():
