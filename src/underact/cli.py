@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -163,11 +162,7 @@ def cmd_reproduce(args) -> int:
 def _run_on_mujoco(args) -> int:
     """``run SCENARIO --physics mujoco``: the scenario's true plant on MuJoCo, the same
     controller, disturbance and observers; the metrics printed like ``run``'s."""
-    import numpy as np
-
-    from .controllers.files import make_controller
-    from .disturbances.sine import SineDisturbance
-    from .physics.mujoco import simulate_mujoco
+    from .scenarios import run_scenario_mujoco
 
     entry = plant_entry(args.plant)
     if "model" in entry.options and args.model != "rigid":
@@ -176,16 +171,10 @@ def _run_on_mujoco(args) -> int:
     if args.out:
         raise UnderactError("--out: not written for --physics mujoco (the metrics are printed)")
     sc = entry.scenario(args.scenario)
-    options = {"model": args.model} if args.model else {}
-    nominal = entry.params(damping=args.damping, **options)
-    ctrl = make_controller(args.controller, args.plant, nominal, u_max=args.u_max)
-    amp = 1.0 if args.literal_disturbance and sc.has_disturbance else \
-        sc.disturbance_amplitude(nominal)
     t0 = time.perf_counter()
-    r = simulate_mujoco(sc.true_params(nominal), np.asarray(sc.x0, float),
-                        t_final=sc.t_final if args.t_final is None else args.t_final,
-                        dt=args.dt, controller=ctrl, save_every=100,
-                        disturbance=SineDisturbance(amplitude=amp, omega=sc.omega))
+    r = run_scenario_mujoco(sc, plant=args.plant, controller=args.controller, u_max=args.u_max,
+                            dt=args.dt, t_final=args.t_final, damping=args.damping,
+                            model=args.model, literal_disturbance=args.literal_disturbance)
     row = {"scenario": sc.name, "controller": args.controller, **r.metrics}
     print(format_table([row]))
     print(f"physics: mujoco {_mujoco_version()}, the {args.plant} rigid body at dt = "
@@ -485,6 +474,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def cmd_robustness(args) -> int:
+    from .analysis.montecarlo import arrow_columns, write_parquet_atomic
     from .analysis.robustness_suite import SUCCESS, plot_suite, run_suite
     from .jsonsafe import dumps
     from .progress import RunProgress
@@ -503,14 +493,7 @@ def cmd_robustness(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scores = res.scores()
-    runs = res.runs.copy()
-    for col in runs.columns:
-        if runs[col].dtype == object and all(isinstance(v, str) or v is None
-                                             for v in runs[col]):
-            runs[col] = runs[col].astype("string")
-    tmp = out / f"runs.parquet.tmp{os.getpid()}"
-    runs.to_parquet(tmp, index=False)
-    os.replace(tmp, out / "runs.parquet")
+    write_parquet_atomic(arrow_columns(res.runs.copy()), out / "runs.parquet")
     import pandas as pd
 
     pd.DataFrame(scores).to_csv(out / "scores.csv", index=False)

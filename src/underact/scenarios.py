@@ -28,7 +28,8 @@ from .registry import Scenario, kind_class, plant_entry
 from .simulation.simulate import simulate
 from .simulation.table import SimulationResult
 
-__all__ = ["Scenario", "get_scenario", "run_scenario", "simulate_from_config", "scenario_names"]
+__all__ = ["Scenario", "get_scenario", "run_scenario", "run_scenario_mujoco",
+           "simulate_from_config", "scenario_names"]
 
 
 def get_scenario(name: str, plant: str = "qube-servo-2") -> Scenario:
@@ -64,6 +65,40 @@ def run_scenario(
     ``literal_disturbance`` replaces a scenario's scaled disturbance by the paper's literal
     1 N m (only for scenarios that have a disturbance).
     """
+    _, sc, ctrl, true, x0, elements, dist, tf = _scenario_parts(
+        scenario, plant, controller, u_max, elements, t_final, damping, model,
+        literal_disturbance)
+    table = simulate(true, ctrl, x0, elements=elements, disturbance=dist, t_final=tf, dt=dt,
+                     save_every=save_every, progress=progress,
+                     labels={"scenario": sc.name, "plant_name": plant,
+                             "label": f"{sc.name}/{ctrl.name}"})
+    res = table.run(0)
+    res.config.update({"scenario": sc.name, "plant_name": plant, "controller_name": ctrl.name})
+    return res
+
+
+def run_scenario_mujoco(scenario: str | Scenario, *, plant: str = "qube-servo-2",
+                        controller="tuned", u_max: float | None = None, elements: tuple = (),
+                        dt: float = 1e-4, t_final: float | None = None, damping: bool = False,
+                        model: str | None = None, save_every: int = 100,
+                        literal_disturbance: bool = False):
+    """The same run as :func:`run_scenario` (the same plant, controller, elements,
+    disturbance and observers) on MuJoCo: a :class:`~underact.physics.mujoco.MujocoRun`."""
+    from .physics.mujoco import simulate_mujoco
+
+    _, sc, ctrl, true, x0, elements, dist, tf = _scenario_parts(
+        scenario, plant, controller, u_max, elements, t_final, damping, model,
+        literal_disturbance)
+    return simulate_mujoco(true, x0, t_final=tf, dt=dt, controller=ctrl, elements=elements,
+                           disturbance=dist, save_every=save_every)
+
+
+def _scenario_parts(scenario, plant, controller, u_max, elements, t_final, damping, model,
+                    literal_disturbance):
+    """What a scenario's run is made of: (entry, scenario, controller, true plant, x0,
+    elements (the scenario's own first, e.g. a swing-up), disturbance, horizon)."""
+    from .elements.swing_up import scenario_elements
+
     entry = plant_entry(plant)
     sc = entry.scenario(scenario) if isinstance(scenario, str) else scenario
     options = {} if model is None else {"model": model}
@@ -79,24 +114,10 @@ def run_scenario(
     amp = sc.disturbance_amplitude(nominal)
     if literal_disturbance and sc.has_disturbance:
         amp = 1.0
-    elements = tuple(elements)
-    if sc.swing_up:  # the swing-up and catch first, at the motor's stall torque
-        from .elements.swing_up import swing_up_for
-
-        if entry.motor is None:
-            raise ConfigError(f"scenario {sc.name}: the swing-up needs the plant's motor "
-                              f"(its stall torque); {plant} names none")
-        elements = (swing_up_for(nominal, u_max=entry.motor.stall),) + elements
-    table = simulate(sc.true_params(nominal), ctrl, np.asarray(sc.x0, float),
-                     elements=elements,
-                     disturbance=SineDisturbance(amplitude=amp, omega=sc.omega),
-                     t_final=sc.t_final if t_final is None else t_final, dt=dt,
-                     save_every=save_every, progress=progress,
-                     labels={"scenario": sc.name, "plant_name": plant,
-                             "label": f"{sc.name}/{ctrl.name}"})
-    res = table.run(0)
-    res.config.update({"scenario": sc.name, "plant_name": plant, "controller_name": ctrl.name})
-    return res
+    elements = scenario_elements(sc, entry, nominal) + tuple(elements)
+    return (entry, sc, ctrl, sc.true_params(nominal), np.asarray(sc.x0, float), elements,
+            SineDisturbance(amplitude=amp, omega=sc.omega),
+            sc.t_final if t_final is None else t_final)
 
 
 def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResult:

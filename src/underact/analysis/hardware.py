@@ -29,6 +29,7 @@ import numpy as np
 
 from ..controllers.files import make_controller
 from ..elements.dc_motor import DCMotor
+from ..elements.swing_up import scenario_elements
 from ..elements.zero_order_hold import ZeroOrderHold
 from ..errors import ConfigError
 from ..registry import plant_entry
@@ -115,45 +116,30 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
     for sc_name in scenarios:
         sc = entry.scenario(sc_name)
         x0 = np.asarray(sc.x0, float)
-        elements = loop.elements
-        if sc.swing_up:  # the swing-up and catch ahead of the hold and the motor
-            from ..elements.swing_up import swing_up_for
-
-            elements = (swing_up_for(nominal, u_max=entry.motor.stall),) + elements
+        # the swing-up and catch, where the scenario has one, ahead of the hold and the motor
+        elements = scenario_elements(sc, entry, nominal) + loop.elements
         for name, ctrl in zip(controllers, ctrls, strict=True):
             for ph in physics:
+                # the same controller, sensor, elements and compiled observers on both
                 if ph == "underact":
                     r = simulate([loop.true_plant], ctrl, x0, sensor=loop.sensor,
                                  elements=elements, t_final=t_final, dt=dt,
                                  save_every=save).run(0)
-                    m = r.metrics
-                    row = _summarize(r.t, r.x, r.u, bool(m["diverged"]),
-                                     m.get("divergence_reason"), m.get("divergence_time_s"),
-                                     loop, t_final,
-                                     {"settled": bool(m["settled"]),
-                                      "settling_time_s": m.get("settling_time_s"),
-                                      "peak_abs_u": m.get("peak_abs_u"),
-                                      "control_energy": m.get("control_energy")})
-                    row["fraction_saturated"] = m.get("saturated_fraction")
                 else:
                     from ..physics.mujoco import simulate_mujoco
 
                     r = simulate_mujoco(loop.true_plant, x0, t_final=t_final, dt=dt,
                                         controller=ctrl, sensor=loop.sensor,
                                         elements=elements, save_every=save)
-                    volts_cmd = loop.motor.volts(r.u, r.x[:, 1])
-                    row = _summarize(r.t, r.x, r.u, r.diverged, r.reason,
-                                     r.divergence_time_s, loop, t_final,
-                                     {"settled": None, "settling_time_s": None,
-                                      "peak_abs_u": float(np.abs(r.u).max()),
-                                      "control_energy": None})
-                    # sampled at f_s: the fraction of samples at the amplifier's limit
-                    row["fraction_saturated"] = float(np.mean(
-                        np.abs(volts_cmd) >= loop.motor.true.v_max * (1 - 1e-9)))
+                m = r.metrics
+                row = _summarize(r.t, r.x, r.u, bool(m["diverged"]), m.get("divergence_reason"),
+                                 m.get("divergence_time_s"), loop, t_final,
+                                 {k: m.get(k) for k in ("settled", "settling_time_s",
+                                                        "peak_abs_u", "control_energy")})
+                row["fraction_saturated"] = m.get("saturated_fraction")
                 if sc.swing_up:  # when the controller took over, and how often it switched
-                    src = m if ph == "underact" else r.metrics
-                    row["catch_time_s"] = src.get("catch_time_s")
-                    row["switches"] = src.get("switches")
+                    row["catch_time_s"] = m.get("catch_time_s")
+                    row["switches"] = m.get("switches")
                 rows.append({"plant": plant, "physics": ph, "scenario": sc_name,
                              "controller": name, **row})
                 if progress:

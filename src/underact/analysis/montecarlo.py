@@ -42,7 +42,8 @@ from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
 from ..simulation.simulate import simulate
 from .robust_study import ScenarioOutcome
 
-__all__ = ["DISTRIBUTIONS", "draw_factors", "draw_extras", "MonteCarloSpec", "run_montecarlo",
+__all__ = ["DISTRIBUTIONS", "draw_factors", "draw_extras", "arrow_columns",
+           "write_parquet_atomic", "MonteCarloSpec", "run_montecarlo",
            "compute_chunk", "connect", "run_on_dask", "summarize", "paired_comparison",
            "read_runs", "rerun_row"]
 
@@ -142,8 +143,9 @@ def _chunk_path(runs_dir: Path, li: int, ci: int, k: int) -> Path:
     return runs_dir / f"part-l{li:02d}-c{ci:02d}-{k:05d}.parquet"
 
 
-def draw_extras(spec: MonteCarloSpec, run_ids, x0, amplitude: float):
-    """Each run's initial state (rows) and disturbance amplitude, from the run's own stream.
+def draw_extras(spec: MonteCarloSpec, run_ids, x0):
+    """Each run's initial state (rows) and, with ``disturbance_range``, its disturbance
+    amplitude in units of the disturbance scale (None without), from the run's own stream.
 
     Run i draws from the first child of its factor stream ``SeedSequence(seed).spawn(n)[i]``,
     so the factors are the same with and without these options, and every level and
@@ -152,9 +154,9 @@ def draw_extras(spec: MonteCarloSpec, run_ids, x0, amplitude: float):
     run_ids = np.asarray(run_ids, dtype=np.int64)
     x0 = np.asarray(x0, float)
     xs = np.tile(x0, (run_ids.size, 1))
-    amp = np.full(run_ids.size, float(amplitude))
-    if not spec.x0_spread and spec.disturbance_range is None:
-        return xs, amp
+    rel = None if spec.disturbance_range is None else np.empty(run_ids.size)
+    if not spec.x0_spread and rel is None:
+        return xs, rel
     children = np.random.SeedSequence(spec.seed).spawn(spec.runs)
     half = np.broadcast_to(np.asarray(spec.x0_spread or (0.0,), float), x0.shape)
     for j, i in enumerate(run_ids):
@@ -162,10 +164,28 @@ def draw_extras(spec: MonteCarloSpec, run_ids, x0, amplitude: float):
         off = rng.uniform(-1.0, 1.0, size=x0.size)
         fd = rng.uniform(0.0, 1.0)
         xs[j] = x0 + half * off
-        if spec.disturbance_range is not None:
+        if rel is not None:
             lo, hi = spec.disturbance_range
-            amp[j] = lo + (hi - lo) * fd
-    return xs, amp
+            rel[j] = lo + (hi - lo) * fd
+    return xs, rel
+
+
+def arrow_columns(df):
+    """``df`` with every column of strings (or None) as pandas' string type, so that each
+    Parquet file of a dataset gets the same Arrow type for it (in place; returns df)."""
+    for col in df.columns:
+        if df[col].dtype == object and all(isinstance(v, str) or v is None for v in df[col]):
+            df[col] = df[col].astype("string")
+    return df
+
+
+def write_parquet_atomic(df, path) -> None:
+    """Write ``df`` to ``path`` under a temporary name, then rename: a reader never sees
+    half a file."""
+    path = Path(path)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
 
 
 @functools.lru_cache(maxsize=4)
@@ -194,10 +214,9 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
     factors = level_factors[li][ids]
     plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True))) for f in factors]
-    base_amp = sc.disturbance_amplitude(nominal)
-    scale = float(nominal.disturbance_scale)
-    x0s, rel = draw_extras(spec, ids, sc.x0, base_amp / scale if scale else 0.0)
-    amps = rel * scale if spec.disturbance_range is not None else np.full(ids.size, base_amp)
+    x0s, rel = draw_extras(spec, ids, sc.x0)
+    amps = (np.full(ids.size, sc.disturbance_amplitude(nominal)) if rel is None
+            else rel * float(nominal.disturbance_scale))
     dists = [SineDisturbance(float(a), sc.omega) for a in amps]
     name, ctrl = spec.controllers[ci], ctrls[ci]
     table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt,
@@ -216,16 +235,7 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     df["disturbance_amplitude"] = amps
     # the whole configuration of each run: `underact rerun` replays it exactly
     df["run_config"] = [json.dumps(c) for c in table.configs]
-    for col in df.columns:  # one Arrow type per column in every chunk
-        if df[col].dtype == object and all(isinstance(v, str) or v is None for v in df[col]):
-            df[col] = df[col].astype("string")
-    return df
-
-
-def _write_chunk(df, path: Path) -> None:
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)  # a reader never sees half a chunk
+    return arrow_columns(df)  # one Arrow type per column in every chunk
 
 
 def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) -> list[Path]:
@@ -238,10 +248,9 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
     compute the chunks and this process writes them.
     """
     spec_json = json.dumps(spec.to_dict(), sort_keys=True)
-    _study_parts(spec_json)  # builds every controller and draw: fails before any write
+    fields = _study_parts(spec_json)[4]  # builds every controller and draw: fails before any write
     client = connect(scheduler) if scheduler is not None else None
     out = Path(out)
-    fields = _study_parts(spec_json)[4]
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
                 "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet"}
     mpath = out / "manifest.json"
@@ -270,7 +279,7 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
 
     if client is None:
         for c, path in todo:
-            _write_chunk(compute_chunk(spec_json, *c), path)
+            write_parquet_atomic(compute_chunk(spec_json, *c), path)
             if progress:
                 progress.advance(size[c], label(c))
     else:
@@ -302,27 +311,23 @@ def connect(scheduler):
 _CHUNK_LOCK = threading.Lock()
 
 
-def _worker_threads(workers_per_host: dict, address: str | None = None) -> int:
-    """The numba thread count of a chunk on this worker: the host's cores shared among the
-    study's workers on that host (at least 1)."""
+def _use_worker_share(workers_per_host: dict) -> None:
+    """Set numba's thread count on this Dask worker to its share of the host's cores: the
+    cores divided among the study's workers on that host (at least 1)."""
+    import numba
+    from dask.distributed import get_worker
     from distributed.comm import get_address_host
 
-    if address is None:
-        from dask.distributed import get_worker
-
-        address = get_worker().address
-    host = get_address_host(address)
-    return max(1, (os.cpu_count() or 1) // int(workers_per_host.get(host, 1)))
+    host = get_address_host(get_worker().address)
+    share = max(1, (os.cpu_count() or 1) // int(workers_per_host.get(host, 1)))
+    numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, share))
 
 
 def _dask_chunk(spec_json, c, workers_per_host):
     """A chunk on a Dask worker: one chunk at a time per worker process (numba's default
     threading layer is not safe under concurrent parallel calls), on its share of cores."""
-    import numba
-
     with _CHUNK_LOCK:
-        numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS,
-                                  _worker_threads(workers_per_host)))
+        _use_worker_share(workers_per_host)
         return c, compute_chunk(spec_json, *c)
 
 
@@ -331,14 +336,11 @@ def _dask_warm(spec_json, workers_per_host):
     this worker: one 1-run chunk of two steps. Returns the seconds it took."""
     import time as _time
 
-    import numba
-
     t0 = _time.perf_counter()
     spec, entry, nominal, ctrls, fields, _ = _study_parts(spec_json)
     sc = entry.scenario(spec.scenario)
     with _CHUNK_LOCK:
-        numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS,
-                                  _worker_threads(workers_per_host)))
+        _use_worker_share(workers_per_host)
         for ctrl in ctrls:
             simulate([nominal], ctrl, np.asarray(sc.x0, float)[None, :], t_final=2 * spec.dt,
                      dt=spec.dt, stop_on_settle=True,
@@ -372,7 +374,7 @@ def run_on_dask(client, spec_json: str, todo, *, progress=None, sizes=None, labe
     futures = [client.submit(_dask_chunk, spec_json, c, per_host, pure=False) for c, _ in todo]
     for fut in as_completed(futures):
         c, df = fut.result()
-        _write_chunk(df, where[c])
+        write_parquet_atomic(df, where[c])
         fut.release()
         if progress:
             progress.advance(sizes[c] if sizes else len(df), label(c) if label else "")

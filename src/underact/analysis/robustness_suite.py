@@ -324,13 +324,8 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     for c in crits:
         lst = setups[c.name]
         stop = {s.stop_on_settle for _, _, _, s in lst}
-        kinds = {tuple(type(e) for e in s.elements) for _, _, _, s in lst}
-        sens = {type(s.sensor) for _, _, _, s in lst}
-        for what, vals in (("stop_on_settle", stop), ("loop element types", kinds),
-                           ("sensor type", sens)):
-            if len(vals) != 1:
-                raise ConfigError(f"criterion {c.name}: its runs disagree on {what} (every "
-                                  f"run of a criterion shares one kernel)")
+        if len(stop) != 1:
+            raise ConfigError(f"criterion {c.name}: its runs disagree on stop_on_settle")
         stop_flag = stop.pop()
         dist = [s.disturbance for _, _, _, s in lst]
         dist = None if all(d is None for d in dist) else dist
@@ -342,8 +337,11 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
             # each run's own elements (their parameters may differ between levels)
             run_ctrls = [Wrapped(ctrl, *s.elements) if s.elements else ctrl
                          for _, _, _, s in lst]
-            table = simulate(plants, run_ctrls, x0s, disturbance=dist, sensor=sensor,
-                             t_final=t_final, dt=dt, stop_on_settle=stop_flag, seeds=seed)
+            try:  # one batch, one kernel: simulate checks the runs' part types agree
+                table = simulate(plants, run_ctrls, x0s, disturbance=dist, sensor=sensor,
+                                 t_final=t_final, dt=dt, stop_on_settle=stop_flag, seeds=seed)
+            except ConfigError as exc:
+                raise ConfigError(f"criterion {c.name}: {exc}") from None
             df = table.to_pandas()
             df["criterion"] = c.name
             df["level_index"] = [i for i, _, _, _ in lst]

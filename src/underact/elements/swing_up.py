@@ -32,7 +32,7 @@ from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook, layout, pack_values
 from ..registry import register_kind
 
-__all__ = ["SwingUpCatch", "swing_up_for"]
+__all__ = ["SwingUpCatch", "swing_up_for", "scenario_elements"]
 
 _P = layout("SwingUp", ("J_p", "mgl", "k_e", "E_r", "u_max", "catch_in", "catch_out", "iu",
                         "ivu"))
@@ -158,3 +158,14 @@ def swing_up_for(nominal, u_max: float, *, saturate_below: float = 0.2, **kw) ->
     mgl = nominal.m * nominal.g * nominal.l
     return SwingUpCatch(J_p=J_p, mgl=mgl, k_e=u_max / (saturate_below * mgl), u_max=u_max,
                         **kw)
+
+
+def scenario_elements(scenario, entry, nominal) -> tuple:
+    """The elements a scenario brings: for a ``swing_up`` scenario the swing-up and catch at
+    the plant's motor stall torque (a ConfigError if the plant names no motor); else none."""
+    if not scenario.swing_up:
+        return ()
+    if entry.motor is None:
+        raise ConfigError(f"scenario {scenario.name}: the swing-up needs the plant's motor (its "
+                          f"stall torque); {entry.name} names none")
+    return (swing_up_for(nominal, u_max=entry.motor.stall),)

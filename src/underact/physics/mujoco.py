@@ -204,15 +204,11 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             for _, update, o_p, acc in o_hooks:
                 if update(acc, o_p, t, dt, X, float(uk), u_cmd, flag):
                     stopped = True
-        if k % save_every == 0 or k == n_steps:
+        if k % save_every == 0 or k == n_steps or stopped:  # the last state is always kept
             ts.append(t)
             xs.append(x.copy())
             us.append(float(uk))
         if k == n_steps or stopped:
-            if stopped and (not ts or ts[-1] != t):
-                ts.append(t)
-                xs.append(x.copy())
-                us.append(float(uk))
             break
         if law is not None and w.size and active:  # RK4 on w with x (or y) held
             k2 = call(t + dt / 2, y, w + dt / 2 * k1)[1]

@@ -37,8 +37,9 @@ __all__ = ["LabSensors", "tustin_velocity_coefficients", "normal_draw"]
 
 _P = layout("LabSensors", ("steps", "seed", "res_a", "res_u", "bias_a", "bias_u", "std_a",
                            "std_u", "fa_a", "fb_a", "fa_u", "fb_u", "exact_a", "exact_u"))
-# discrete state: [y_0 .. y_3 (the measured state), r_prev_a, r_prev_u, started]
-_N_EXTRA = 3
+# discrete state: [y_0 .. y_3 (the measured state, the readings held between samples),
+# started]
+_N_EXTRA = 1
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -79,34 +80,32 @@ def _read(q, res, bias, std, seed, k, ch):
 
 
 @hook
+def _velocity(exact, v_true, started, fa, fb, v_prev, r, r_prev):
+    """One axis's velocity: the true one, or the Tustin filter of the readings (0 at the
+    first sample)."""
+    if exact != 0.0:
+        return v_true
+    if started:
+        return fa * v_prev + fb * (r - r_prev)
+    return 0.0
+
+
+@hook
 def _measure(k, t, x, d, p):
     m = int(p[_P.steps])
     if k % m != 0:
         return
     j = k // m  # the sample index
     seed = int(p[_P.seed])
-    started = d[6] != 0.0
+    started = d[4] != 0.0
     ra = _read(x[0], p[_P.res_a], p[_P.bias_a], p[_P.std_a], seed, j, 0)
     ru = _read(x[2], p[_P.res_u], p[_P.bias_u], p[_P.std_u], seed, j, 1)
-    if p[_P.exact_a] != 0.0:
-        va = x[1]
-    elif started:
-        va = p[_P.fa_a] * d[1] + p[_P.fb_a] * (ra - d[4])
-    else:
-        va = 0.0
-    if p[_P.exact_u] != 0.0:
-        vu = x[3]
-    elif started:
-        vu = p[_P.fa_u] * d[3] + p[_P.fb_u] * (ru - d[5])
-    else:
-        vu = 0.0
+    # d[0], d[2] still hold the previous readings, d[1], d[3] the previous estimates
+    d[1] = _velocity(p[_P.exact_a], x[1], started, p[_P.fa_a], p[_P.fb_a], d[1], ra, d[0])
+    d[3] = _velocity(p[_P.exact_u], x[3], started, p[_P.fa_u], p[_P.fb_u], d[3], ru, d[2])
     d[0] = ra
-    d[1] = va
     d[2] = ru
-    d[3] = vu
-    d[4] = ra
-    d[5] = ru
-    d[6] = 1.0
+    d[4] = 1.0
 
 
 def tustin_velocity_coefficients(bandwidth: float, period: float) -> tuple[float, float]:
@@ -179,15 +178,9 @@ class LabSensors:
             "exact_u": 1.0 if self.velocity_bandwidth[1] == 0 else 0.0})
 
     def initial_discrete(self, *, n_states: int) -> np.ndarray:
-        """The measured state (replaced by the first sample, at t = 0) and the filters'
-        memory."""
+        """The measured state (replaced by the first sample, at t = 0) and whether that
+        sample has been taken."""
         return np.zeros(n_states + _N_EXTRA)
-
-    def with_seed(self, seed: int) -> LabSensors:
-        """The same sensors with another noise seed (one per run of a study)."""
-        from dataclasses import replace
-
-        return replace(self, seed=int(seed))
 
     def to_dict(self) -> dict:
         """``kind`` and every field: what :meth:`from_dict` reads."""
