@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook, layout, pack_values
 from ..registry import register_kind
+from .base import NoDiscreteState, no_sample
 
 __all__ = ["MotorParams", "DCMotor"]
 
@@ -87,11 +88,6 @@ _P = layout("DCMotor", ("k_u_nom", "k_e_nom", "k_u", "k_e", "v_max", "compensate
 
 
 @hook
-def _sample(k, t, u, x, c, d, p):
-    pass
-
-
-@hook
 def _apply(t, u, x, c, d, p, dc):
     qd = x[int(p[_P.iv])]
     v = u / p[_P.k_u_nom]
@@ -110,7 +106,7 @@ def _apply(t, u, x, c, d, p, dc):
 
 @register_kind
 @dataclass(frozen=True)
-class DCMotor:
+class DCMotor(NoDiscreteState):
     """The motor element: ``true`` drives the plant, ``nominal`` (default: ``true``) converts
     the command; ``velocity_index``: q_a' in the plant state (1 for the built-in plants)."""
 
@@ -118,10 +114,8 @@ class DCMotor:
     nominal: MotorParams | None = None
     compensate_emf: bool = True
     velocity_index: int = 1
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks({"sample": no_sample, "apply": _apply})
     kind = "dc-motor"
-    n_continuous = 0
-    n_discrete = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.true, MotorParams):
@@ -143,10 +137,6 @@ class DCMotor:
                                 "v_max": t.v_max,
                                 "compensate": 1.0 if self.compensate_emf else 0.0,
                                 "iv": float(self.velocity_index)})
-
-    def initial_discrete(self) -> np.ndarray:
-        """No discrete state: an empty array."""
-        return np.zeros(0)
 
     def volts(self, u, qa_dot) -> np.ndarray:
         """The amplifier's output that gave plant input ``u`` at speed ``qa_dot`` (inverting

@@ -14,13 +14,9 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
+from .base import NoDiscreteState, no_sample
 
 __all__ = ["FirstOrderLag"]
-
-
-@hook
-def _sample(k, t, u, x, c, d, p):
-    pass
 
 
 @hook
@@ -31,14 +27,13 @@ def _apply(t, u, x, c, d, p, dc):
 
 @register_kind
 @dataclass(frozen=True)
-class FirstOrderLag:
+class FirstOrderLag(NoDiscreteState):
     """u' = (u_cmd - u) / tau at the plant's input (tau in s, > 0)."""
 
     tau: float
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks({"sample": no_sample, "apply": _apply})
     kind = "first-order-lag"
     n_continuous = 1
-    n_discrete = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tau", check_real("first-order-lag ", "tau", self.tau,
@@ -51,10 +46,6 @@ class FirstOrderLag:
             raise ConfigError(f"first-order-lag tau: must be >= dt / 2.5 = {dt / 2.5:g} s for "
                               f"the RK4 step dt = {dt:g} s, got {self.tau:g} s")
         return np.array([1.0 / self.tau])
-
-    def initial_discrete(self) -> np.ndarray:
-        """No discrete state: an empty array."""
-        return np.zeros(0)
 
     def to_dict(self) -> dict:
         """``kind`` and ``tau`` (s): what :meth:`from_dict` reads."""

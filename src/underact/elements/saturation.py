@@ -12,13 +12,9 @@ import numpy as np
 
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
+from .base import NoDiscreteState, no_sample
 
 __all__ = ["Saturation"]
-
-
-@hook
-def _sample(k, t, u, x, c, d, p):
-    pass
 
 
 @hook
@@ -33,14 +29,12 @@ def _apply(t, u, x, c, d, p, dc):
 
 @register_kind
 @dataclass(frozen=True)
-class Saturation:
+class Saturation(NoDiscreteState):
     """|u| <= u_max at the plant's input (units of the plant's input)."""
 
     u_max: float
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks({"sample": no_sample, "apply": _apply})
     kind = "saturation"
-    n_continuous = 0
-    n_discrete = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "u_max", check_real("", "u_max", self.u_max, lo=0.0,
@@ -49,10 +43,6 @@ class Saturation:
     def packed(self, *, dt: float) -> np.ndarray:
         """[u_max] for the ``apply`` hook (``dt`` is not used)."""
         return np.array([self.u_max])
-
-    def initial_discrete(self) -> np.ndarray:
-        """No discrete state: an empty array."""
-        return np.zeros(0)
 
     def to_dict(self) -> dict:
         """``kind`` and ``u_max``: what :meth:`from_dict` reads."""
