@@ -8,8 +8,10 @@ amplifier. Each candidate is the finite-time design with linear-analog poles -p0
 (k = 3, 2, 1, 0), the estimator of a on (50 1/s), and the entry's other settings; it runs
 from `near-upright` on `--plants` plants with m, l, J, L, I each within +-20 % (seed 0).
 A run counts when it is *balanced*: no divergence, and |q_u| < 0.05 rad over the last
-second. The best candidate balances the most plants; ties go to the smaller median
-pendulum residual.
+second. Where the plant has a `swing-up` scenario, each plant also starts hanging at rest
+with the energy swing-up and catch in charge. The best candidate balances the most plants
+near upright; ties go to the one that balances the most after the swing-up, then to the
+smaller median pendulum residual near upright.
 
     python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40]
 """
@@ -26,7 +28,18 @@ from underact.analysis.hardware import realistic_loop
 from underact.controllers.design import gains_from_poles
 from underact.controllers.finite_time import FiniteTimeController
 from underact.controllers.presets import preset_design
+from underact.elements.swing_up import scenario_elements
 from underact.registry import draw_factors, plant_for
+
+
+def _last(run) -> np.ndarray:
+    """The samples of a run's last second."""
+    return run.t >= run.t[-1] - 1.0
+
+
+def _balanced(run) -> bool:
+    """Not diverged, and |q_u| < 0.05 rad over the last second."""
+    return (not run.metrics["diverged"]) and bool(np.abs(run.x[_last(run), 2]).max() < 0.05)
 
 
 def main() -> None:
@@ -44,10 +57,16 @@ def main() -> None:
     plants = [loop.true_plant.perturbed(**dict(zip(fields, r.tolist(), strict=True)))
               for r in f]
     x0 = np.tile(np.asarray(entry.scenario("near-upright").x0, float), (args.plants, 1))
+    # the swing-up start, where the plant has one: hanging at rest, the swing-up in charge
+    swing = next((s for s in entry.scenarios.values() if s.swing_up), None)
+    if swing is not None:
+        x0_swing = np.tile(np.asarray(swing.x0, float), (args.plants, 1))
+        swing_elements = scenario_elements(swing, entry, nom)
     base = preset_design("tuned", entry)
     best = None
-    print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz")
-    print("   p0     r   balanced  median |q_u| last 1 s  median |q_a|")
+    print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz"
+          + (f", near-upright and {swing.name}" if swing is not None else ", near-upright"))
+    print("   p0     r   balanced  swing-up   median |q_u| last 1 s  median |q_a|")
     for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0), (2.0, 2.5, 3.0)):
         poles = tuple(-p0 * r**k for k in (3, 2, 1, 0))
         d = base.with_(beta=tuple(gains_from_poles(poles)), a_estimator=50.0,
@@ -55,21 +74,24 @@ def main() -> None:
         c = FiniteTimeController(d, nom, warn=False)
         t = ua.simulate(plants, c, x0, sensor=loop.sensor, elements=loop.elements,
                         t_final=10.0, save_every=20)
-        ok, ru, ra = 0, [], []
-        for i in range(args.plants):
-            run = t.run(i)
-            if run.metrics["diverged"]:
-                continue
-            last = run.t >= run.t[-1] - 1.0
-            qu = np.abs(run.x[last, 2]).max()
-            if qu < 0.05:
-                ok += 1
-                ru.append(qu)
-                ra.append(np.abs(run.x[last, 0]).max())
+        balanced = [_balanced(t.run(i)) for i in range(args.plants)]
+        ok = sum(balanced)
+        ok_swing = 0
+        if swing is not None:
+            ts = ua.simulate(plants, c, x0_swing, sensor=loop.sensor,
+                             elements=swing_elements + loop.elements, t_final=swing.t_final,
+                             save_every=20)
+            ok_swing = sum(_balanced(ts.run(i)) for i in range(args.plants))
+        ru = [np.abs(t.run(i).x[_last(t.run(i)), 2]).max()
+              for i in range(args.plants) if balanced[i]]
+        ra = [np.abs(t.run(i).x[_last(t.run(i)), 0]).max()
+              for i in range(args.plants) if balanced[i]]
         med_u = float(np.median(ru)) if ru else float("nan")
         med_a = float(np.median(ra)) if ra else float("nan")
-        print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {med_u:12.4f} {med_a:20.4f}")
-        key = (ok, -med_u if ru else -1.0)
+        swing_col = f"{ok_swing:5d}/{args.plants}" if swing is not None else "      -"
+        print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {swing_col:>9s}  {med_u:12.4f} "
+              f"{med_a:20.4f}")
+        key = (ok, ok_swing, -med_u if ru else -1.0)
         if best is None or key > best[0]:
             best = (key, p0, r)
     _, p0, r = best

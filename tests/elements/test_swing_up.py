@@ -73,16 +73,28 @@ def test_rotpen_swings_up_and_balances_on_both_physics():
         assert r["peak_abs_volts"] <= 10.0 + 1e-9
 
 
-def test_qube_swings_up_when_its_pendulum_damping_is_a_tenth():
-    """The QUBE in the realistic loop, with the pendulum damping at a tenth of the parameter
-    set's 5e-4 N m s/rad (see docs/hardware.md): the swing-up and `hardware` balance it
-    from hanging within 10 s and 10 V, on our plant and on MuJoCo. At the full value it is
-    never caught."""
+def test_qube_swings_up_and_balances_on_both_physics():
+    """Hanging at rest, the realistic QUBE loop (500 Hz, 2048-count encoders, Quanser's
+    filters, the motor and its 10 V amplifier, the identified damping): the swing-up and the
+    `hardware` design balance it within 10 s on our plant and on MuJoCo."""
+    pytest.importorskip("mujoco")
+    from underact.analysis.hardware import hardware_check
+
+    rows = hardware_check("qube-servo-2", ["hardware"], ["swing-up"],
+                          physics=("underact", "mujoco"), t_final=10.0)
+    assert len(rows) == 2
+    for r in rows:
+        assert r["balanced"] and r["catch_time_s"] < 10.0, r
+        assert r["peak_abs_volts"] <= 10.0 + 1e-9
+
+
+def test_quansers_older_pendulum_damping_stops_the_qube_swing_up():
+    """With the pendulum damping of Quanser's older parameter file (5e-4 N m s/rad, 500 times
+    the identified value) the 0.05 N m of the QUBE's motor cannot pump the pendulum up: it is
+    never caught. With the identified value it is caught (docs/model.md)."""
     import dataclasses
 
-    pytest.importorskip("mujoco")
     from underact.analysis.hardware import realistic_loop
-    from underact.physics.mujoco import simulate_mujoco
 
     entry = ua.plant_entry("qube-servo-2")
     nom = entry.params()
@@ -90,18 +102,11 @@ def test_qube_swings_up_when_its_pendulum_damping_is_a_tenth():
     ctrl = make_controller("hardware", "qube-servo-2", nom)
     sw = swing_up_for(nom, u_max=entry.motor.stall)
     x0 = np.array([0.0, 0.0, math.pi, 0.0])
-    for dp, caught in ((loop.true_plant.Dp / 10, True), (loop.true_plant.Dp, False)):
+    catches = []
+    for dp in (loop.true_plant.Dp, 5e-4):
         true = dataclasses.replace(loop.true_plant, Dp=dp)
-        ours = ua.simulate([true], ctrl, x0, sensor=loop.sensor, elements=(sw,) + loop.elements,
-                           t_final=10.0, save_every=20)
-        mj = simulate_mujoco(true, x0, t_final=10.0, controller=ctrl, sensor=loop.sensor,
-                             elements=(sw,) + loop.elements, save_every=20)
-        for t, x, u, catch in ((ours.run(0).t, ours.run(0).x, ours.run(0).u,
-                                ours.to_pandas()["catch_time_s"].iloc[0]),
-                               (mj.t, mj.x, mj.u, mj.metrics["catch_time_s"])):
-            last = t >= t[-1] - 1.0
-            if caught:
-                assert catch < 10.0 and np.abs(x[last, 2]).max() < 0.05
-                assert np.abs(loop.motor.volts(u, x[:, 1])).max() <= 10.0 + 1e-9
-            else:
-                assert np.isnan(catch)
+        t = ua.simulate([true], ctrl, x0, sensor=loop.sensor, elements=(sw,) + loop.elements,
+                        t_final=10.0, save_every=100)
+        catches.append(t.to_pandas()["catch_time_s"].iloc[0])
+    assert loop.true_plant.Dp == pytest.approx(1e-6)
+    assert catches[0] < 10.0 and np.isnan(catches[1])

@@ -390,9 +390,10 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
                label=name)
     ax.set_xticks(np.arange(len(crit)), crit, rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("runs settled (%)")
-    ax.set_ylim(0, 105)
+    ax.set_ylim(0, 122)  # headroom above 100 % for the legend, clear of the bars
+    ax.set_yticks(range(0, 101, 20))
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7, ncol=len(names))
+    ax.legend(fontsize=7, ncol=len(names), loc="upper center")
     ax.set_title(f"robustness suite on {result.config['plant']} (overall: mean of the "
                  f"criteria)", fontsize=9)
     fig.tight_layout()

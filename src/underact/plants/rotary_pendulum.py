@@ -154,8 +154,12 @@ def _qube_servo_2(damping: bool = False, model: str = "reduced") -> RotaryPendul
         L=Lr,
         I=mr * Lr**2 / 3,  # uniform rod about its end (motor axis): 2.288e-4 kg m^2
         g=9.81,
-        Dr=0.0015 if damping else 0.0,  # N m s/rad, Quanser's older parameter file
-        Dp=0.0005 if damping else 0.0,  # N m s/rad, same
+        # Viscous damping identified on a real QUBE-Servo 2 (SimuRLacra, Muratore et al.,
+        # pyrado/environments/pysim/quanser_qube.py). Quanser's older parameter file gives
+        # 0.0015 / 0.0005, which would stop the free pendulum's swing in 2 J_p/Dp = 0.53 s
+        # and keep Quanser's own 10 V energy swing-up from reaching upright (docs/model.md).
+        Dr=5e-6 if damping else 0.0,  # N m s/rad, arm
+        Dp=1e-6 if damping else 0.0,  # N m s/rad, pendulum
         model=model,
         name="qube-servo-2",
         u_rated=0.042 * 10.0 / 8.4,  # kt V/Rm at the recommended 10 V: 0.05 N m (manual)
@@ -368,8 +372,8 @@ register_plant(PlantEntry(
     motor=MotorParams(Rm=8.4, kt=0.042, km=0.042, v_max=10.0, name="qube-servo-2"),
     encoder_resolution=(2 * math.pi / 2048, 2 * math.pi / 2048),
     # `python examples/hardware_sweep.py --plant qube-servo-2`: balances 40/40 sampled plants
-    # under the realistic loop at 500 Hz (the tuned gains balance none)
-    hardware_poles=tuple(-1.5 * 3.0**k for k in (3, 2, 1, 0)),
+    # under the realistic loop at 500 Hz, near upright and from hanging (the tuned gains: none)
+    hardware_poles=tuple(-2.0 * 3.0**k for k in (3, 2, 1, 0)),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
