@@ -190,7 +190,7 @@ def _mujoco_version() -> str:
 
 
 def cmd_run(args) -> int:
-    from .plotting import figure_states
+    from .plotting import figure_states, position_symbols
     from .scenarios import run_scenario, simulate_from_config
 
     if args.config:
@@ -251,7 +251,7 @@ def cmd_run(args) -> int:
     if args.out:
         out = Path(args.out)
         res.save(out, name)
-        fig = figure_states(res, "θ, φ")
+        fig = figure_states(res, position_symbols(res))
         fig.savefig(out / f"{name}.png", dpi=120)
         print(f"wrote {out}/{name}.npz, {name}.json, {name}.png")
     return 0
@@ -298,21 +298,21 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .analysis.compare import DEFAULT_PLANTS, default_controllers, run_compare, write_compare
+    from .analysis.compare import available_controllers, default_plants, run_compare, write_compare
 
     scenarios = args.scenarios or None
-    plants = [args.plant] if args.plant else list(DEFAULT_PLANTS)
+    plants = [args.plant] if args.plant else list(default_plants())
     for p in plants:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
-    controllers = default_controllers() + list(args.controller or [])
+    extra = list(args.controller or [])
     for p in plants:
-        _check_controllers(controllers, p, u_max=args.u_max)
+        _check_controllers(available_controllers(p) + extra, p, u_max=args.u_max)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
     runs: list = []
     try:
-        run_compare(scenarios, plants, controllers, u_max=args.u_max, dt=args.dt,
+        run_compare(scenarios, plants, None, extra=extra, u_max=args.u_max, dt=args.dt,
                     t_final=args.t_final, progress=_progress(args), into=runs)
     except KeyboardInterrupt:
         if runs:
@@ -795,7 +795,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="scenarios (default: each plant's reproduce scenarios)")
     c.add_argument("--plant", default=None, choices=plant_names(),
-                   help="one plant (default: qube-servo-2, rotpen and cart-pole)")
+                   help="one plant (default: every registered plant)")
     c.add_argument("--dt", type=_positive_float("--dt"), default=1e-4,
                    help="RK4 step in seconds (default: %(default)g)")
     c.add_argument("--t-final", type=_positive_float("--t-final"), default=None,

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-__all__ = ["UnderactError", "NormalFormError", "ConfigError", "DivergenceError"]
+__all__ = ["UnderactError", "NormalFormError", "ConfigError", "NotAvailableError",
+           "DivergenceError"]
 
 
 class UnderactError(Exception):
@@ -15,6 +16,10 @@ class NormalFormError(UnderactError, ValueError):
 
 class ConfigError(UnderactError, ValueError):
     """A configuration value is out of its allowed range."""
+
+
+class NotAvailableError(ConfigError):
+    """A named part exists, but not for this plant (a preset the plant has no design for)."""
 
 
 class DivergenceError(UnderactError, RuntimeError):

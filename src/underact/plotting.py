@@ -20,8 +20,9 @@ from matplotlib.ticker import LogLocator, NullFormatter  # noqa: E402
 
 from .simulation.table import SimulationResult  # noqa: E402
 
-__all__ = ["figure_states", "figure_control_and_z", "figure_z_and_control", "figure_finite_time",
-           "figure_overlay", "figure_decay", "write_paper_figures", "time_window"]
+__all__ = ["position_symbols", "figure_states", "figure_control_and_z", "figure_z_and_control",
+           "figure_finite_time", "figure_overlay", "figure_decay", "write_paper_figures",
+           "time_window"]
 
 _SYMBOL = {"theta": "θ", "phi": "φ", "x": "x"}
 _STYLES = ("-", "--", "-.", ":")  # coincident curves stay visible
@@ -31,6 +32,11 @@ SETTLE_TOL = 1e-3  # the Settling observer's default band (rad, or m)
 def _sym(res: SimulationResult, i: int) -> str:
     name = res.state_names[i] if res.state_names else f"x{i}"
     return _SYMBOL.get(name, name)
+
+
+def position_symbols(res: SimulationResult) -> str:
+    """The run's two positions as a title: "θ, φ" on the rotary pendulum."""
+    return f"{_sym(res, 0)}, {_sym(res, 2)}"
 
 
 def _unit(res: SimulationResult, i: int) -> str:
@@ -144,7 +150,7 @@ def figure_states(res: SimulationResult, title: str):
 
 def _z_groups(res: SimulationResult) -> list[tuple[str, list[int]]]:
     """Normal coordinates grouped by unit: z1, z3 as q_a, q_u; z2, z4 as their rates."""
-    units = [_unit(res, i) for i in range(4)]
+    units = list(res.z_units) or [""] * 4
     groups: dict[str, list[int]] = {}
     for i, u in enumerate(units):
         groups.setdefault(u, []).append(i)
@@ -178,7 +184,7 @@ def figure_z_and_control(res: SimulationResult, title: str):
     fig, axes = plt.subplots(6, 1, sharex=True, figsize=(7.5, 10))
     for i in range(4):
         axes[i].plot(res.t, z[:, i], color=f"C{i}")
-        unit = _unit(res, i)
+        unit = res.z_units[i] if res.z_units else ""
         axes[i].set_ylabel(f"z{i + 1} ({unit})" if unit else f"z{i + 1}")
         axes[i].set_title(f"({'abcd'[i]})", fontsize=8, loc="left")
     axes[4].plot(res.t, res.u, color="k", lw=1)

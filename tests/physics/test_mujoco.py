@@ -26,7 +26,7 @@ def rigid(name):
     return dataclasses.replace(p, model="rigid") if hasattr(p, "model") else p
 
 
-PLANTS = ["qube-servo-2", "rotpen", "cart-pole"]
+PLANTS = ["qube-servo-2", "rotpen", "cart-pole", "inertia-wheel"]
 
 
 @pytest.mark.parametrize("name", PLANTS)

@@ -9,18 +9,22 @@ from pathlib import Path
 
 from .._version import __version__
 from ..controllers.files import COMPARE_ORDER, make_controller
-from ..registry import controller_names, plant_entry
+from ..registry import controller_names, plant_entry, plant_names
 from ..scenarios import run_scenario
 from ..simulation.table import SimulationResult
 from .finite_time import lemma1_bound
 
 __all__ = ["CompareRun", "run_compare", "write_compare", "default_controllers",
-           "DEFAULT_PLANTS"]
+           "default_plants", "available_controllers"]
 
-DEFAULT_PLANTS = ("qube-servo-2", "rotpen", "cart-pole")
 BASE_KEYS = ("plant", "scenario", "controller", "settled", "settling_time_s", "peak_abs_u",
              "control_energy", "final_theta_hat_norm", "diverged", "divergence_time_s",
              "divergence_reason", "dt", "t_final")
+
+
+def default_plants() -> tuple[str, ...]:
+    """Every registered plant, in registration order."""
+    return plant_names()
 
 
 def default_controllers() -> list[str]:
@@ -60,16 +64,35 @@ class CompareRun:
         return rec
 
 
-def run_compare(scenarios=None, plants=DEFAULT_PLANTS, controllers=None, *,
+def available_controllers(plant: str) -> list[str]:
+    """:func:`default_controllers` less the presets ``plant`` has no design for."""
+    from ..errors import NotAvailableError
+
+    out = []
+    nominal = plant_entry(plant).params()
+    for name in default_controllers():
+        try:
+            make_controller(name, plant, nominal)
+        except NotAvailableError:
+            continue
+        out.append(name)
+    return out
+
+
+def run_compare(scenarios=None, plants=None, controllers=None, *, extra=(),
                 u_max: float | None = None, dt: float = 1e-4, t_final: float | None = None,
                 progress: bool = False, into: list | None = None) -> list[CompareRun]:
     """Run each controller on each scenario and plant (same nominal knowledge for all).
 
-    ``scenarios`` None: each plant's own (``reproduce`` scenarios); otherwise every plant
-    must have them. ``into`` (optional) receives each run as soon as it is complete, so a
+    ``plants`` None: every registered plant. ``scenarios`` None: each plant's own
+    (``reproduce`` scenarios); otherwise every plant must have them. ``controllers`` None:
+    :func:`default_controllers`, leaving out on each plant a preset it has no design for
+    (``tuned-nominal`` where the default was robust from the start); a controller named
+    explicitly must exist for every plant. ``extra``: more controllers (names or design
+    files) after those. ``into`` (optional) receives each run as soon as it is complete, so a
     caller that is interrupted keeps the runs already done.
     """
-    controllers = default_controllers() if controllers is None else list(controllers)
+    plants = default_plants() if plants is None else plants
     entries = [plant_entry(p) for p in plants]
     for e in entries:
         for s in scenarios or ():
@@ -77,8 +100,10 @@ def run_compare(scenarios=None, plants=DEFAULT_PLANTS, controllers=None, *,
     runs = [] if into is None else into
     for e in entries:
         nominal = e.params()
+        names = (available_controllers(e.name) if controllers is None
+                 else list(controllers)) + list(extra)
         for sc in scenarios or e.reproduce_scenarios:
-            for name in controllers:
+            for name in names:
                 ctrl = make_controller(name, e.name, nominal, u_max=u_max)
                 res = run_scenario(sc, plant=e.name, controller=ctrl, dt=dt, t_final=t_final,
                                    progress=progress)

@@ -2,7 +2,10 @@
 
 The weights follow Bryson's rule (Bryson & Ho, *Applied Optimal Control*, 1975):
 Q = diag(1/x_max^2) with the plant type's ``lqr_x_max`` and R = 1/u_ref^2 with u_ref the
-plant's rated input (``u_rated`` of its parameters: the stall torque of the motor).
+plant's rated input (``u_rated`` of its parameters: the stall torque of the motor). A plant
+whose parameters name no rated input may give the input Bryson's rule should use instead
+(``lqr_u_max``, a property of the plant that says what it is); otherwise u_ref or R must be
+given.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ class LQRController(ControllerBase):
         if R is None:
             if u_ref is None:
                 u_ref = self.nominal.u_rated
+            if u_ref is None:
+                u_ref = getattr(plant, "lqr_u_max", None)
             if u_ref is None:
                 raise ConfigError("u_ref: the plant's parameters give no rated input "
                                   "(u_rated); give u_ref or R for the LQR weights")

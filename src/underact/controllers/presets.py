@@ -26,7 +26,7 @@ CONTROLLER_PRESETS = ("tuned", "paper", "backstepping", "tuned-nominal", "hardwa
 
 def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
     """The ``tuned`` (default), ``paper`` or ``backstepping`` design for a plant entry."""
-    from ..errors import ConfigError
+    from ..errors import ConfigError, NotAvailableError
 
     rbf = RBFNetwork.grid(4, input_scale=entry.rbf_input_scale)
     if name == "paper":
@@ -43,13 +43,13 @@ def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
         return d if name == "tuned" else d.with_(tau=0.0, name="backstepping", a_estimator=0.0)
     if name == "hardware":
         if entry.hardware_poles is None:
-            raise ConfigError(f"controller: plant {entry.name!r} has no 'hardware' design")
+            raise NotAvailableError(f"controller: plant {entry.name!r} has no 'hardware' design")
         return FiniteTimeDesign(name="hardware", beta=tuple(gains_from_poles(entry.hardware_poles)),
                                 gamma=entry.tuned_gamma, rbf=rbf, chain_scaling=True,
                                 a_factor=entry.tuned_a_factor, a_estimator=50.0)
     if name == "tuned-nominal":
         if entry.nominal_tuned_poles is None:
-            raise ConfigError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "
+            raise NotAvailableError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "
                               f"(its default was tuned for uncertainty from the start)")
         beta = tuple(gains_from_poles(entry.nominal_tuned_poles))
         return FiniteTimeDesign(name="tuned-nominal", beta=beta,

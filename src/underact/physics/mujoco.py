@@ -2,9 +2,11 @@
 runs of the unforced plant, a given input or any controller on it.
 
 A plant offers MuJoCo with a method ``to_mjcf(eps)`` that returns the MJCF text of its
-rigid-body model; the joints come in the plant's coordinate order (q_a, then q_u), the
-actuator drives q_a with gear 1 and no limit, and a disturbance F_d enters as
-``qfrc_applied`` on q_u. MuJoCo integrates with its RK4 at the run's step.
+rigid-body model; its two hinge or slide joints carry the names of the plant's positions
+(``state_names[0]`` for q_a, ``state_names[2]`` for q_u), in whatever order the body tree
+puts them (the inertia wheel's actuated joint is the child), the actuator drives q_a with
+gear 1 and no limit, and a disturbance F_d enters as ``qfrc_applied`` on q_u. MuJoCo
+integrates with its RK4 at the run's step.
 
 MuJoCo refuses principal inertias that break the triangle inequality (A + B >= C) or fall
 below about 1e-15, so a slender link gets a tiny inertia ``eps * J`` about its length and a
@@ -25,7 +27,8 @@ import numpy as np
 from ..errors import ConfigError
 from ..registry import plant_for
 
-__all__ = ["EPS", "mujoco_model", "mass_matrix", "simulate_mujoco", "MujocoRun"]
+__all__ = ["EPS", "mujoco_model", "joint_addresses", "mass_matrix", "simulate_mujoco",
+           "MujocoRun"]
 
 EPS = 1e-10
 
@@ -52,19 +55,39 @@ def mujoco_model(params, *, dt: float = 1e-4, eps: float = EPS):
     return mujoco.MjModel.from_xml_string(xml)
 
 
+def joint_addresses(m, params) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos addresses, dof addresses) of (q_a, q_u) in the model ``m``: the joints named
+    like the plant's positions; a model without them is a ConfigError."""
+    mujoco = _mujoco()
+    plant = plant_for(params)
+    names = [plant.state_names[i] for i in plant.position_indices]
+    qpos, dof = [], []
+    for n in names:
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
+        if j < 0:
+            raise ConfigError(f"physics: the MuJoCo model of {type(plant).__name__} has no "
+                              f"joint named {n!r} (the plant's position names: "
+                              f"{', '.join(names)})")
+        qpos.append(int(m.jnt_qposadr[j]))
+        dof.append(int(m.jnt_dofadr[j]))
+    return np.array(qpos), np.array(dof)
+
+
 def mass_matrix(params, q, *, eps: float = EPS) -> np.ndarray:
-    """MuJoCo's mass matrix (``mj_fullM``) at configuration ``q = (q_a, q_u)``."""
+    """MuJoCo's mass matrix (``mj_fullM``) at configuration ``q = (q_a, q_u)``, in that
+    order."""
     mujoco = _mujoco()
     m = mujoco_model(params, eps=eps)
     d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(q, float)
+    qa, dof = joint_addresses(m, params)
+    d.qpos[qa] = np.asarray(q, float)
     mujoco.mj_forward(m, d)
     out = np.zeros((m.nv, m.nv))
     try:  # MuJoCo >= 3.3 takes the data; earlier releases took the packed d.qM
         mujoco.mj_fullM(m, d, out)
     except TypeError:
         mujoco.mj_fullM(m, out, d.qM)
-    return out
+    return out[np.ix_(dof, dof)]
 
 
 class MujocoRun:
@@ -110,8 +133,9 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         raise ConfigError(f"save_every: must be an integer >= 1, got {save_every!r}")
     m = mujoco_model(params, dt=dt, eps=eps)
     d = mujoco.MjData(m)
-    d.qpos[:] = x0[[0, 2]]
-    d.qvel[:] = x0[[1, 3]]
+    (pa, pu), (va, vu) = joint_addresses(m, params)
+    d.qpos[[pa, pu]] = x0[[0, 2]]
+    d.qvel[[va, vu]] = x0[[1, 3]]
     mujoco.mj_forward(m, d)
     law = None
     if controller is not None:
@@ -165,7 +189,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
 
     for k in range(n_steps + 1):
         t = k * dt
-        x[0], x[1], x[2], x[3] = d.qpos[0], d.qvel[0], d.qpos[1], d.qvel[1]
+        x[0], x[1], x[2], x[3] = d.qpos[pa], d.qvel[va], d.qpos[pu], d.qvel[vu]
         if not np.all(np.isfinite(x)):
             diverged, t_div, reason = True, t, "state not finite"
             break
@@ -218,7 +242,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         d.ctrl[0] = uk
         d.qfrc_applied[:] = 0.0
         if disturbance is not None:
-            d.qfrc_applied[1] = float(disturbance(t))
+            d.qfrc_applied[vu] = float(disturbance(t))
         mujoco.mj_step(m, d)
     info = RunInfo(dt=dt, t_end=n_steps * dt, t_reached=t_reached, diverged=diverged,
                    stopped_early=stopped, state_names=ctx.state_names,

@@ -71,6 +71,14 @@ class SimulationResult:
         return self.normal_form.to_normal(self.x)
 
     @property
+    def z_units(self) -> tuple:
+        """The units of z1..z4: the normal form's (``z_units``) given the state's, or the
+        state's units where the normal form does not say (z = a map of the same units)."""
+        if self.normal_form is not None and hasattr(self.normal_form, "z_units"):
+            return tuple(self.normal_form.z_units(self.state_units))
+        return tuple(self.state_units)
+
+    @property
     def n_weights(self) -> int:
         """How many of the controller's states are the RBF weights Theta_hat (eq. 55): all
         of them, except for a finite-time design that adapts a (its estimator follows)."""
