@@ -1,0 +1,441 @@
+"""The environments: a batch of plants stepped by one compiled RK4 loop over the plant's own
+``rhs`` hook (the physics of :func:`underact.simulate`, not a copy), with the hardware
+effects of the realistic loop as options, behind Gymnasium's ``Env`` and ``VectorEnv``.
+
+One control step holds the action for ``1/control_rate`` s and integrates the plant over it
+with RK4 substeps of ``dt``. With ``motor=True`` the action is the amplifier's voltage and
+the plant's input is the motor's torque (or force) at the current speed, ``k_u (V - k_e
+q_a')``, evaluated at every RK4 stage by the :class:`~underact.elements.dc_motor.DCMotor`
+element's own compiled hook. With ``sensors=True`` the observation is what
+:class:`~underact.sensors.lab.LabSensors` reads (encoder counts, Quanser's velocity filters,
+``noise_std``), sampled at the control rate; ``delay=1`` applies each action one step late.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..errors import ConfigError
+from ..parts import FASTMATH
+
+__all__ = ["UnderactuatedEnv", "UnderactuatedVectorEnv", "ControllerPolicy", "ENV_IDS",
+           "register_envs", "make_batch"]
+
+# id -> (plant, task, the registration's own kwargs)
+ENV_IDS = {
+    "underact/RotaryPendulum-v0": ("qube-servo-2", "balance", {}),
+    "underact/RotaryPendulumSwingUp-v0": ("qube-servo-2", "swing-up", {}),
+    "underact/CartPole-v0": ("cart-pole", "balance", {}),
+    "underact/InertiaWheel-v0": ("inertia-wheel", "balance", {}),
+}
+TASKS = ("balance", "swing-up")
+EPISODE_STEPS = 5000  # 10 s at the default 500 Hz
+CONTROL_WEIGHT = 0.01  # the reward's weight of (u / u_max)^2
+
+_STEPPERS: dict = {}
+
+
+def _steppers(rhs, apply):
+    """The compiled batch stepper for a plant ``rhs`` hook and an input element's ``apply``
+    hook (None: the action is the plant's input), compiled once per process and pair."""
+    key = (rhs, apply)
+    if key in _STEPPERS:
+        return _STEPPERS[key]
+    import numba
+
+    if apply is None:
+        @numba.njit(fastmath=FASTMATH)
+        def plant_input(t, a, x, pe):
+            return a
+    else:
+        @numba.njit(fastmath=FASTMATH)
+        def plant_input(t, a, x, pe):
+            c = np.empty(0)
+            return apply(t, a, x, c, c, pe, c)[0]
+
+    @numba.njit(fastmath=FASTMATH)
+    def step_one(t0, x, a, p, pe, dt, n):
+        k1, k2, k3, k4, s = (np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4))
+        u_last = 0.0
+        for j in range(n):
+            t = t0 + j * dt
+            u = plant_input(t, a, x, pe)
+            u_last = u
+            rhs(t, x, u, 0.0, p, k1)
+            for i in range(4):
+                s[i] = x[i] + 0.5 * dt * k1[i]
+            rhs(t + 0.5 * dt, s, plant_input(t + 0.5 * dt, a, s, pe), 0.0, p, k2)
+            for i in range(4):
+                s[i] = x[i] + 0.5 * dt * k2[i]
+            rhs(t + 0.5 * dt, s, plant_input(t + 0.5 * dt, a, s, pe), 0.0, p, k3)
+            for i in range(4):
+                s[i] = x[i] + dt * k3[i]
+            rhs(t + dt, s, plant_input(t + dt, a, s, pe), 0.0, p, k4)
+            for i in range(4):
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        return u_last
+
+    @numba.njit(fastmath=FASTMATH, parallel=True)
+    def step_batch(t0, X, A, P, pe, dt, n, U):
+        for j in numba.prange(X.shape[0]):
+            U[j] = step_one(t0[j], X[j], A[j], P[j], pe, dt, n)
+
+    _STEPPERS[key] = step_batch
+    return step_batch
+
+
+def _wrap(q):
+    """An angle in (-pi, pi]."""
+    return np.pi - np.mod(np.pi - q, 2.0 * np.pi)
+
+
+@dataclass
+class _Batch:
+    """N plants of one kind under one task: the state, the parameters, the hardware effects,
+    and their random draws. Both environments are views of one of these."""
+
+    n: int
+    plant: str
+    task: str
+    control_rate: float
+    dt: float
+    max_episode_steps: int
+    motor: bool
+    sensors: bool
+    noise_std: float
+    delay: int
+    damping: bool
+    uncertainty: float
+    initial_spread: float
+    angle_limit: float
+    u_max: float | None
+    model: str | None
+
+    def __post_init__(self):
+        from ..registry import plant_entry, plant_for
+
+        if self.task not in TASKS:
+            raise ConfigError(f"task: must be one of {', '.join(TASKS)}, got {self.task!r}")
+        self.entry = plant_entry(self.plant)
+        opts = {"model": self.model} if self.model is not None else {}
+        self.nominal = self.entry.params(damping=self.damping, **opts)
+        self.model = plant_for(self.nominal)
+        if not (math.isfinite(self.control_rate) and self.control_rate > 0):
+            raise ConfigError(f"control_rate: must be finite and > 0 (Hz), got "
+                              f"{self.control_rate!r}")
+        self.period = 1.0 / self.control_rate
+        self.n_sub = round(self.period / self.dt)
+        if self.n_sub < 1 or not math.isclose(self.n_sub * self.dt, self.period, rel_tol=1e-9):
+            raise ConfigError(f"control_rate: the period 1/{self.control_rate:g} s must be a "
+                              f"whole number of integration steps dt = {self.dt:g} s")
+        if self.delay not in (0, 1):
+            raise ConfigError(f"delay: must be 0 or 1 (control steps), got {self.delay!r}")
+        if not (0.0 <= self.uncertainty < 1.0):
+            raise ConfigError(f"uncertainty: must lie in [0, 1), got {self.uncertainty!r}")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise ConfigError(f"noise_std: must be finite and >= 0, got {self.noise_std!r}")
+        if (self.motor or self.sensors) and (self.entry.motor is None
+                                             or self.entry.encoder_resolution is None):
+            raise ConfigError(f"motor, sensors: plant {self.plant!r} names no motor or "
+                              f"encoders in its registry entry")
+        if self.noise_std and not self.sensors:
+            raise ConfigError("noise_std: needs sensors=True (the noise is the encoders')")
+        apply = None
+        self.pe = np.zeros(1)
+        if self.motor:
+            from ..elements.dc_motor import DCMotor
+
+            m = self.entry.motor
+            el = DCMotor(m, compensate_emf=False)
+            apply = el.hooks["apply"]
+            self.pe = np.asarray(el.packed(dt=self.dt), float)
+            # the element turns a command into volts by the nominal k_u; an action in volts
+            # is given to it times k_u (the same motor), so that it passes through unchanged
+            self.action_scale = m.force_per_volt
+            self.a_max = m.v_max
+        else:
+            self.action_scale = 1.0
+            if self.u_max is not None:
+                self.a_max = float(self.u_max)
+            elif self.entry.motor is not None:
+                self.a_max = self.entry.motor.stall
+            elif getattr(self.nominal, "u_rated", None) is not None:
+                self.a_max = float(self.nominal.u_rated)
+            else:
+                raise ConfigError(f"u_max: plant {self.plant!r} names no motor or rated input; "
+                                  f"give the action's bound u_max")
+        if not (math.isfinite(self.a_max) and self.a_max > 0):
+            raise ConfigError(f"u_max: must be finite and > 0, got {self.a_max!r}")
+        self.stepper = _steppers(self.model.hooks["rhs"], apply)
+        if self.sensors:
+            from ..sensors.lab import LabSensors
+
+            self.sensor = LabSensors(period=self.period,
+                                     resolution=tuple(self.entry.encoder_resolution),
+                                     noise_std=(self.noise_std, self.noise_std))
+            self.measure = self.sensor.hooks["measure"]
+        self.fields = tuple(self.model.uncertain_fields)
+        self.X = np.zeros((self.n, 4))
+        self.P = np.tile(self.model.packed(), (self.n, 1))
+        self.A_prev = np.zeros(self.n)
+        self.U = np.zeros(self.n)
+        self.k = np.zeros(self.n, dtype=np.int64)
+        self.S_p = [None] * self.n
+        self.S_d = [None] * self.n
+
+    # --- per env -------------------------------------------------------------------------
+    def reset_one(self, i: int, rng: np.random.Generator, options: dict | None) -> None:
+        """Draw env i's plant (within ``uncertainty``) and start, from ``rng``."""
+        options = options or {}
+        p = self.nominal
+        if self.uncertainty > 0:
+            f = rng.uniform(1 - self.uncertainty, 1 + self.uncertainty, size=len(self.fields))
+            p = p.perturbed(**dict(zip(self.fields, f.tolist(), strict=True)))
+        self.P[i] = type(self.model)(p).packed()
+        if "x0" in options:
+            x0 = np.asarray(options["x0"], float)
+            if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+                raise ConfigError(f"options x0: expected 4 finite values, got {x0!r}")
+        else:
+            h = self.initial_spread
+            x0 = rng.uniform(-h, h, size=4) * np.array([0.5, 0.5, 1.0, 0.5])
+            if self.task == "swing-up":
+                x0[2] += math.pi
+        self.X[i] = x0
+        self.A_prev[i] = 0.0
+        self.U[i] = 0.0
+        self.k[i] = 0
+        if self.sensors:
+            seed = int(rng.integers(0, 2**53))
+            s = type(self.sensor)(period=self.sensor.period, resolution=self.sensor.resolution,
+                                  noise_std=self.sensor.noise_std, seed=seed)
+            self.S_p[i] = np.asarray(s.packed(dt=self.dt, n_states=4), float)
+            self.S_d[i] = np.array(s.initial_discrete(n_states=4), float)
+
+    def observe(self, i: int) -> np.ndarray:
+        """Env i's observation: the (measured) state with q_u wrapped to (-pi, pi]."""
+        if self.sensors:
+            self.measure(int(self.k[i] * self.n_sub), float(self.k[i] * self.period),
+                         self.X[i], self.S_d[i], self.S_p[i])
+            y = self.S_d[i][:4].copy()
+        else:
+            y = self.X[i].copy()
+        y[2] = _wrap(y[2])
+        return y
+
+    # --- all envs ------------------------------------------------------------------------
+    def step(self, actions, mask) -> None:
+        """Advance the envs where ``mask`` by one control period under ``actions``."""
+        a = np.clip(np.asarray(actions, float).reshape(self.n), -self.a_max, self.a_max)
+        applied = self.A_prev.copy() if self.delay else a
+        if self.delay:
+            self.A_prev[mask] = a[mask]
+        idx = np.flatnonzero(mask)
+        X = np.ascontiguousarray(self.X[idx])
+        U = np.empty(len(idx))
+        t0 = self.k[idx] * self.period
+        self.stepper(t0, X, np.ascontiguousarray(applied[idx] * self.action_scale),
+                     np.ascontiguousarray(self.P[idx]), self.pe, self.dt, self.n_sub, U)
+        self.X[idx] = X
+        self.U[idx] = U
+        self.k[idx] += 1
+
+    def reward(self, i: int, action) -> float:
+        """cos(q_u) - CONTROL_WEIGHT (a / a_max)^2: 1 upright at rest, -1 hanging."""
+        a = float(np.clip(np.asarray(action, float).reshape(-1)[0], -self.a_max, self.a_max))
+        return float(math.cos(self.X[i, 2]) - CONTROL_WEIGHT * (a / self.a_max) ** 2)
+
+    def terminated(self, i: int) -> bool:
+        """Not finite, or (balance) the pendulum beyond ``angle_limit``."""
+        x = self.X[i]
+        if not np.all(np.isfinite(x)):
+            return True
+        return self.task == "balance" and abs(_wrap(x[2])) > self.angle_limit
+
+    def info(self, i: int) -> dict:
+        """The true state, the time and the plant's input over the last substep."""
+        return {"state": self.X[i].copy(), "t": float(self.k[i] * self.period),
+                "plant_input": float(self.U[i])}
+
+
+def _spaces(batch: _Batch):
+    from gymnasium import spaces
+
+    obs = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64)
+    act = spaces.Box(-batch.a_max, batch.a_max, shape=(1,), dtype=np.float64)
+    return obs, act
+
+
+def make_batch(n: int, plant: str = "qube-servo-2", task: str = "balance", *,
+               control_rate: float = 500.0, dt: float = 1e-4, max_episode_steps=None,
+               motor: bool = False, sensors: bool = False, noise_std: float = 0.0,
+               delay: int = 0, damping: bool = False, uncertainty: float = 0.0,
+               initial_spread: float = 0.1, angle_limit: float = 0.6, u_max=None,
+               model=None) -> _Batch:
+    """The batch behind both environments (the keyword arguments are theirs)."""
+    if max_episode_steps is None:
+        max_episode_steps = EPISODE_STEPS
+    return _Batch(int(n), plant, task, float(control_rate), float(dt), int(max_episode_steps),
+                  bool(motor), bool(sensors), float(noise_std), int(delay), bool(damping),
+                  float(uncertainty), float(initial_spread), float(angle_limit),
+                  None if u_max is None else float(u_max), model)
+
+
+class UnderactuatedEnv(gymnasium.Env):
+    """One plant of the library as a Gymnasium environment (docs/envs.md)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, plant: str = "qube-servo-2", task: str = "balance", **kwargs):
+        self.batch = make_batch(1, plant, task, **kwargs)
+        self.observation_space, self.action_space = _spaces(self.batch)
+        self.max_episode_steps = self.batch.max_episode_steps
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.batch.reset_one(0, self.np_random, options)
+        return self.batch.observe(0), self.batch.info(0)
+
+    def step(self, action):
+        self.batch.step(np.asarray(action, float).reshape(1), np.array([True]))
+        obs = self.batch.observe(0)
+        return (obs, self.batch.reward(0, action), self.batch.terminated(0), False,
+                self.batch.info(0))
+
+class UnderactuatedVectorEnv(VectorEnv):
+    """``num_envs`` plants stepped together by the compiled batch stepper; resets with
+    ``seed`` seed sub-env i with ``seed + i`` (as Gymnasium's ``SyncVectorEnv``), and a
+    sub-env that ended is reset on the next step (``AutoresetMode.NEXT_STEP``)."""
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, plant: str = "qube-servo-2",
+                 task: str = "balance", **kwargs):
+        self.batch = make_batch(num_envs, plant, task, **kwargs)
+        self.num_envs = int(num_envs)
+        self.single_observation_space, self.single_action_space = _spaces(self.batch)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs = [None] * self.num_envs
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        from gymnasium.utils import seeding
+
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        for i, s in enumerate(seeds):
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+            self.batch.reset_one(i, self._rngs[i], options)
+        self._steps[:] = 0
+        self._autoreset[:] = False
+        obs = np.stack([self.batch.observe(i) for i in range(self.num_envs)])
+        return obs, {}
+
+    def step(self, actions):
+        actions = np.asarray(actions, float).reshape(self.num_envs)
+        live = ~self._autoreset
+        self.batch.step(actions, live)
+        obs = np.empty((self.num_envs, 4))
+        rew = np.zeros(self.num_envs)
+        term = np.zeros(self.num_envs, dtype=bool)
+        trunc = np.zeros(self.num_envs, dtype=bool)
+        for i in range(self.num_envs):
+            if not live[i]:
+                self.batch.reset_one(i, self._rngs[i], None)
+                self._steps[i] = 0
+                obs[i] = self.batch.observe(i)
+                continue
+            self._steps[i] += 1
+            obs[i] = self.batch.observe(i)
+            rew[i] = self.batch.reward(i, actions[i])
+            term[i] = self.batch.terminated(i)
+            trunc[i] = (not term[i]) and self._steps[i] >= self.batch.max_episode_steps
+        self._autoreset = term | trunc
+        return obs, rew, term, trunc, {}
+
+
+class ControllerPolicy:
+    """An underact controller as a policy: ``policy(obs) -> action``.
+
+    The law is evaluated on the observation at each control step and held; the controller's
+    own state (the RBF weights, the estimator of ``a``) is integrated over the step by RK4
+    with the observation held, as in a sampled loop. For an environment with ``motor=True``
+    the torque (or force) is turned into volts through the plant's motor,
+    ``V = u / k_u + k_e q_a'``. Call :meth:`reset` with each episode.
+    """
+
+    def __init__(self, controller, env):
+        from ..controllers.wrapped import unwrap
+
+        batch = getattr(getattr(env, "unwrapped", env), "batch", None)
+        if batch is None:
+            raise ConfigError("env: expected an underact environment")
+        self.controller, own = unwrap(controller)
+        if own:
+            raise ConfigError("controller: give it without elements (saturation and the like); "
+                              "the environment clips the action at its own bound")
+        self.period = batch.period
+        self.motor = batch.entry.motor if batch.motor else None
+        c = self.controller
+        self._law = c.hooks["law"]
+        self._to_normal = c.normal_form.hooks["to_normal"]
+        self._p, self._nf_p = c.packed(), c.normal_form.packed()
+        self._z = np.empty(c.normal_form.n)
+        self._scratch = np.empty(max(1, c.scratch_size()))
+        self.reset()
+
+    def reset(self) -> None:
+        """The controller's state back to its start."""
+        self.w = np.ascontiguousarray(self.controller.initial_state(), dtype=np.float64)
+        self.t = 0.0
+
+    def _call(self, t, y, w):
+        dw = np.empty_like(w)
+        self._to_normal(y, self._nf_p, self._z)
+        u = self._law(t, y, self._z, np.ascontiguousarray(w), self._p, dw, self._scratch)
+        return u, dw
+
+    def __call__(self, obs) -> np.ndarray:
+        y = np.ascontiguousarray(np.asarray(obs, float).reshape(4))
+        h = self.period
+        u, k1 = self._call(self.t, y, self.w)
+        if self.w.size:
+            k2 = self._call(self.t + h / 2, y, self.w + h / 2 * k1)[1]
+            k3 = self._call(self.t + h / 2, y, self.w + h / 2 * k2)[1]
+            k4 = self._call(self.t + h, y, self.w + h * k3)[1]
+            self.w = self.w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.t += h
+        if self.motor is not None:
+            u = u / self.motor.force_per_volt + self.motor.emf_per_speed * y[1]
+        return np.array([u], dtype=np.float64)
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_IDS` with Gymnasium (each with its vector entry point)."""
+    from ..registry import plant_entry
+
+    for env_id, (plant, task, extra) in ENV_IDS.items():
+        if env_id in gymnasium.registry:
+            continue
+        kwargs = {"plant": plant, "task": task, **extra}
+        entry = plant_entry(plant)
+        if entry.motor is None and entry.params().u_rated is None:
+            # no motor and no rated torque: the action's bound is m g l, the torque that
+            # holds the pendulum horizontal
+            kwargs["u_max"] = entry.params().mgl
+        gymnasium.register(env_id, entry_point="underact.envs.core:UnderactuatedEnv",
+                           vector_entry_point="underact.envs.core:UnderactuatedVectorEnv",
+                           max_episode_steps=EPISODE_STEPS, kwargs=kwargs)
