@@ -182,11 +182,12 @@ def register_controller(entry: ControllerEntry, *, replace: bool = False) -> Con
     return entry
 
 
-def register_kind(cls: type) -> type:
+def register_kind(cls: type, *, replace: bool = False) -> type:
     """Class decorator: a part type whose ``to_dict()`` carries ``"kind": cls.kind`` and that
-    ``cls.from_dict(d, nominal)`` rebuilds (saved configurations, design files)."""
+    ``cls.from_dict(d, nominal)`` rebuilds (saved configurations, design files). A second
+    class of the same kind is an error unless ``replace`` (a user's system built again)."""
     kind = cls.kind
-    if kind in _KINDS and _KINDS[kind] is not cls:
+    if kind in _KINDS and _KINDS[kind] is not cls and not replace:
         raise ConfigError(f"kind: {kind!r} is registered already by {_KINDS[kind].__name__}")
     _KINDS[kind] = cls
     return cls
