@@ -159,6 +159,20 @@ def test_from_matrices_equals_from_the_lagrangian(rng):
     xs = states(rng)
     np.testing.assert_allclose(other.plant().dynamics(0.0, xs, 0.3),
                                system.plant().dynamics(0.0, xs, 0.3), rtol=1e-12, atol=1e-12)
+    # the same as Python callables of the coordinates
+    third = system_from_matrices(
+        lambda x_, t_: [[M_c + m, m * l * sp.cos(t_)], [m * l * sp.cos(t_), J + m * l**2]],
+        lambda x_, t_, xd_, td_: [-m * l * sp.sin(t_) * td_**2, -m * g * l * sp.sin(t_)],
+        lambda x_, t_: m * g * l * sp.cos(t_), [x, th], [xd, thd], actuated=x,
+        params={M_c: nom.M_c, m: nom.m, l: nom.l, J: nom.J, g: nom.g}, name="cart-callables")
+    np.testing.assert_allclose(third.plant().dynamics(0.0, xs, 0.3),
+                               system.plant().dynamics(0.0, xs, 0.3), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ConfigError, match="SymPy-compatible"):
+        system_from_matrices(lambda a_, b_: np.cos(b_), h, 0, [x, th], [xd, thd], actuated=x,
+                             params={})
+    # python-control interop works on a user's plant like on the built-in ones
+    A = other.plant().to_nlsys().linearize(np.zeros(4), [0, 0]).A
+    np.testing.assert_allclose(A, plant_for(nom).linearize()[0], rtol=1e-6, atol=1e-8)
 
 
 def test_conditions_that_fail_are_named():
@@ -230,6 +244,27 @@ def test_the_readme_example_runs_as_written():
     import runpy
     from pathlib import Path
 
-    out = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "bring_your_own_system.py"),
+    root = Path(__file__).parents[1]
+    example = (root / "examples" / "bring_your_own_system.py").read_text()
+    body = example.split('"""', 2)[2].strip()
+    assert f"```python\n{body}\n```" in (root / "README.md").read_text()  # no drift
+    out = runpy.run_path(str(root / "examples" / "bring_your_own_system.py"),
                          run_name="__main__")
     assert out["system"].case == "shape-variable" and out["system"].closed_integral
+
+
+def test_the_command_line_loads_a_users_plant(capsys, tmp_path):
+    """``underact --load FILE``: the plugin's plant is a --plant choice of every command."""
+    from pathlib import Path
+
+    from underact.cli import main
+
+    plugin = str(Path(__file__).parents[1] / "examples" / "my_system_plugin.py")
+    assert main(["--load", plugin, "list"]) == 0
+    assert "my-cart-pole" in capsys.readouterr().out
+    assert main(["--load", plugin, "run", "near-upright", "--plant", "my-cart-pole",
+                 "--no-progress", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "near-upright" in out and "yes" in out
+    assert main(["--load", str(tmp_path / "missing.py"), "list"]) == 2
+    assert "--load" in capsys.readouterr().err

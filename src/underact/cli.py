@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from ._version import __version__
-from .errors import UnderactError
+from .errors import ConfigError, UnderactError
 from .plants.rotary_pendulum import MODELS
 from .registry import plant_entry, plant_names
 
@@ -747,6 +747,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="underact", description="Finite-time adaptive RBFNN control of "
                 "underactuated systems (Ghommam & Chemori 2017), faithful and repaired.")
     p.add_argument("--version", action="version", version=f"underact {__version__}")
+    p.add_argument("--load", action="append", metavar="FILE",
+                   help="a Python file that registers your own plants or controllers "
+                        "(underact.symbolic's System.register), run first; repeatable")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def common(sp):
@@ -1039,11 +1042,46 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _take_loads(argv: list[str]) -> tuple[list[str], list[str]]:
+    """argv without its ``--load FILE`` / ``--load=FILE`` options, and those files."""
+    out, loads, i = [], [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--load" and i + 1 < len(argv):
+            loads.append(argv[i + 1])
+            i += 2
+            continue
+        if a.startswith("--load="):
+            loads.append(a.split("=", 1)[1])
+        else:
+            out.append(a)
+        i += 1
+    return out, loads
+
+
+def _load_plugin(path: str) -> None:
+    """Run a user's Python file that registers plants or controllers (``System.register``,
+    ``register_plant``, ...), so that every command can name them."""
+    import runpy
+
+    if not Path(path).is_file():
+        raise ConfigError("no such file (give a Python file that registers plants)")
+    runpy.run_path(path, run_name="underact_plugin")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (``argv`` without the program name; ``sys.argv`` by default) and
     return the exit status: 0, 2 for a bad input (one line on stderr), 130 on Ctrl-C."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    argv, loads = _take_loads(argv)
+    for path in loads:  # a user's plants, registered before the choices of --plant are made
+        try:
+            _load_plugin(path)
+        except (UnderactError, ValueError, OSError) as exc:
+            print(f"underact: error: --load {path}: {exc}", file=sys.stderr)
+            return 2
     parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(_join_negative_values(argv))
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -632,11 +632,34 @@ def system_from_matrices(M, h, V, q, qd, *, actuated, params: dict, name: str = 
                          input_unit: str = "N·m", uncertain=None, lqr_x_max=None,
                          disturbance_scale: float | None = None,
                          u_rated: float | None = None) -> System:
-    """A :class:`System` from M(q) (2x2), h(q, q') (2) and V(q) as SymPy expressions in the
-    order of ``q`` (the potential is needed by the flat-output case and for the energy); the
-    other arguments as :func:`system_from_lagrangian`'s."""
+    """A :class:`System` from M(q) (2x2), h(q, q') (2) and V(q) in the order of ``q`` (the
+    potential is needed by the flat-output case and for the energy); the other arguments as
+    :func:`system_from_lagrangian`'s.
+
+    Each of M, h, V and ``input_vector`` is a SymPy expression (nested lists for M and h) or
+    a Python callable written with arithmetic SymPy understands (``sympy.sin``, operators):
+    it is called once, ``M(q_1, q_2)``, ``h(q_1, q_2, q_1', q_2')``, ``V(q_1, q_2)``,
+    ``input_vector(q_1, q_2)``, on the coordinate symbols, to give the expressions.
+    """
     sp = _sympy()
     q, qd = list(q), list(qd)
+    if len(q) != 2 or len(qd) != 2:
+        raise ConfigError("q, qd: give two coordinates and their two velocities")
+
+    def expr(f, what, *args):
+        if not callable(f):
+            return f
+        try:
+            return f(*args)
+        except (TypeError, AttributeError) as exc:
+            raise ConfigError(f"{what}: a callable must accept the coordinate symbols and use "
+                              f"SymPy-compatible arithmetic (sympy.sin, not numpy.sin): "
+                              f"{exc}") from None
+
+    M = expr(M, "M", *q)
+    h = expr(h, "h", *q, *qd)
+    V = expr(V, "V", *q)
+    input_vector = expr(input_vector, "input_vector", *q)
     if actuated not in q:
         raise ConfigError(f"actuated: must be one of q = {q}, got {actuated!r}")
     M, h = sp.Matrix(M), sp.Matrix(h)
