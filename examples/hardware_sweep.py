@@ -8,10 +8,11 @@ amplifier. Each candidate is the finite-time design with linear-analog poles -p0
 (k = 3, 2, 1, 0), the estimator of a on (50 1/s), and the entry's other settings; it runs
 from `near-upright` on `--plants` plants with m, l, J, L, I each within +-20 % (seed 0).
 A run counts when it is *balanced*: no divergence, and |q_u| < 0.05 rad over the last
-second. Where the plant has a `swing-up` scenario, each plant also starts hanging at rest
-with the energy swing-up and catch in charge. The best candidate balances the most plants
-near upright; ties go to the one that balances the most after the swing-up, then to the
-smaller median pendulum residual near upright.
+second. Where the plant has a `swing-up` scenario, the nominal plant also starts hanging at
+rest with the energy swing-up and catch in charge (the `swing-up` scenario), and so does
+each sampled plant (reported, not ranked: the swing-up law is tuned on the nominal plant).
+The best candidate balances the most plants near upright and balances the nominal plant
+after the swing-up; ties go to the smaller median pendulum residual near upright.
 
     python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40]
 """
@@ -66,7 +67,7 @@ def main() -> None:
     best = None
     print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz"
           + (f", near-upright and {swing.name}" if swing is not None else ", near-upright"))
-    print("   p0     r   balanced  swing-up   median |q_u| last 1 s  median |q_a|")
+    print("   p0     r   balanced  swing-up: nominal, of N   median |q_u| last 1 s  median |q_a|")
     for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0), (2.0, 2.5, 3.0)):
         poles = tuple(-p0 * r**k for k in (3, 2, 1, 0))
         d = base.with_(beta=tuple(gains_from_poles(poles)), a_estimator=50.0,
@@ -76,22 +77,25 @@ def main() -> None:
                         t_final=10.0, save_every=20)
         balanced = [_balanced(t.run(i)) for i in range(args.plants)]
         ok = sum(balanced)
-        ok_swing = 0
+        ok_swing, nominal_swing = 0, True
         if swing is not None:
-            ts = ua.simulate(plants, c, x0_swing, sensor=loop.sensor,
+            ts = ua.simulate([loop.true_plant] + plants, c,
+                             np.vstack([x0_swing[:1], x0_swing]), sensor=loop.sensor,
                              elements=swing_elements + loop.elements, t_final=swing.t_final,
                              save_every=20)
-            ok_swing = sum(_balanced(ts.run(i)) for i in range(args.plants))
+            nominal_swing = _balanced(ts.run(0))
+            ok_swing = sum(_balanced(ts.run(i + 1)) for i in range(args.plants))
         ru = [np.abs(t.run(i).x[_last(t.run(i)), 2]).max()
               for i in range(args.plants) if balanced[i]]
         ra = [np.abs(t.run(i).x[_last(t.run(i)), 0]).max()
               for i in range(args.plants) if balanced[i]]
         med_u = float(np.median(ru)) if ru else float("nan")
         med_a = float(np.median(ra)) if ra else float("nan")
-        swing_col = f"{ok_swing:5d}/{args.plants}" if swing is not None else "      -"
-        print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {swing_col:>9s}  {med_u:12.4f} "
+        swing_col = (f"{'yes' if nominal_swing else 'no':>3s}  {ok_swing:5d}/{args.plants}"
+                     if swing is not None else "   -        -")
+        print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {swing_col:>14s}  {med_u:12.4f} "
               f"{med_a:20.4f}")
-        key = (ok, ok_swing, -med_u if ru else -1.0)
+        key = (ok, nominal_swing, -med_u if ru else -1.0)
         if best is None or key > best[0]:
             best = (key, p0, r)
     _, p0, r = best

@@ -41,7 +41,8 @@ from dataclasses import dataclass, field, fields, make_dataclass, replace
 
 import numpy as np
 
-from .errors import ConfigError, NormalFormError
+from .errors import ConfigError
+from .normal_forms.base import AngleDomain
 from .parts import Hooks, check_real
 
 __all__ = ["System", "system_from_lagrangian", "system_from_matrices",
@@ -409,7 +410,7 @@ def _plant_class(system: System):
 
 # --- the normal form of a user's system ----------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class GeneratedNormalForm:
+class GeneratedNormalForm(AngleDomain):
     """The normal form of a :class:`System` on given parameters (its case decides the map)."""
 
     system: System
@@ -486,28 +487,10 @@ class GeneratedNormalForm:
             return tuple(state_units)
         return (state_units[2], state_units[3], f"{state_units[3]}/s", f"{state_units[3]}/s²")
 
-    def domain_description(self) -> str:
-        """The divergence reason of a run that left the domain."""
-        return (f"|{self.angle_name}| reached {self.limit:.4g} (the edge of the normal form's "
-                f"domain)")
-
-    def in_domain(self, x) -> np.ndarray:
-        """|q_u| < limit at states x (..., 4); never raises."""
-        return np.abs(np.asarray(x, float)[..., 2]) < self.limit
-
-    def check_domain(self, x, what: str = "x") -> np.ndarray:
-        """x as an array, or a NormalFormError naming ``what`` outside the domain."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[-1:] != (4,):
-            raise ValueError(f"{what}: expected shape (..., 4), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise NormalFormError(f"{what}: contains nan or inf")
-        if np.any(np.abs(x[..., 2]) >= self.limit):
-            worst = float(np.max(np.abs(x[..., 2])))
-            raise NormalFormError(f"{what}: |{self.angle_name}| = {worst:.6g} is outside the "
-                                  f"region |{self.angle_name}| < {self.limit:.6g} where the "
-                                  f"normal form exists")
-        return x
+    @property
+    def domain_limit(self) -> float:
+        """|q_u| < domain_limit: the domain (the :class:`AngleDomain` checks use it)."""
+        return self.limit
 
     def _integral(self, q):
         m = self.system.module

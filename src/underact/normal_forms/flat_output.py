@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import ConfigError, NormalFormError
 from ..parts import Hooks, hook
+from .base import AngleDomain
 
 __all__ = ["FlatOutputNormalForm"]
 
@@ -61,7 +62,7 @@ def _to_normal(x, p, z):
 
 
 @dataclass(frozen=True)
-class FlatOutputNormalForm:
+class FlatOutputNormalForm(AngleDomain):
     """z = T(x) for a constant inertia matrix ``[[J_w, J_w], [J_w, J]]``.
 
     Attributes
@@ -84,6 +85,7 @@ class FlatOutputNormalForm:
     angle_name: str = "q_u"
     hooks = Hooks({"in_domain": _in_domain, "to_normal": _to_normal})
     n = 4
+    domain_limit = DOMAIN_LIMIT
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.r) and 0 < self.r < 1):
@@ -110,32 +112,6 @@ class FlatOutputNormalForm:
             return ("", "", "", "")
         iu = self.unactuated
         return (state_units[iu], state_units[iu + 1], "rad/s²", "rad/s³")
-
-    def domain_description(self) -> str:
-        """The divergence reason of a run that left the domain: |q_u| reached pi/2."""
-        return (f"|{self.angle_name}| reached pi/2 (pendulum past horizontal; normal form "
-                f"undefined)")
-
-    def check_domain(self, x, what: str = "x") -> np.ndarray:
-        """x as an array, or a NormalFormError naming ``what`` if it is outside the domain."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[-1:] != (4,):
-            raise ValueError(f"{what}: expected shape (..., 4), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise NormalFormError(f"{what}: contains nan or inf")
-        qu = x[..., self.unactuated]
-        if np.any(np.abs(qu) >= DOMAIN_LIMIT):
-            worst = float(np.max(np.abs(qu)))
-            raise NormalFormError(
-                f"{what}: the pendulum angle |{self.angle_name}| = {worst:.6g} rad is outside the "
-                f"region |{self.angle_name}| < pi/2 = {DOMAIN_LIMIT:.6g} rad where the normal "
-                f"form exists")
-        return x
-
-    def in_domain(self, x) -> np.ndarray:
-        """|q_u| < pi/2 at states x (..., 4): a boolean array (...); never raises."""
-        x = np.asarray(x, dtype=np.float64)
-        return np.abs(x[..., self.unactuated]) < DOMAIN_LIMIT
 
     def to_normal(self, x) -> np.ndarray:
         """z = T(x); x has shape (..., 4)."""

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import ConfigError, NormalFormError
 from ..parts import Hooks, hook
+from .base import AngleDomain
 
 __all__ = ["ShapeVariableNormalForm", "DOMAIN_LIMIT", "chain_coefficients", "input_gain",
            "input_gain_on_region", "normal_derivative"]
@@ -63,7 +64,7 @@ def _to_normal(x, p, z):
 
 
 @dataclass(frozen=True)
-class ShapeVariableNormalForm:
+class ShapeVariableNormalForm(AngleDomain):
     """z = T(x) of eq. (7) for ``m_uu/m_au = a / cos(q_u)``.
 
     Attributes
@@ -82,6 +83,7 @@ class ShapeVariableNormalForm:
     angle_name: str = "q_u"
     hooks = Hooks({"in_domain": _in_domain, "to_normal": _to_normal})
     n = 4
+    domain_limit = DOMAIN_LIMIT
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.a) and self.a > 0):
@@ -103,38 +105,9 @@ class ShapeVariableNormalForm:
         return {"kind": "shape-variable", "a": self.a, "actuated": self.actuated,
                 "unactuated": self.unactuated, "angle_name": self.angle_name}
 
-    def domain_description(self) -> str:
-        """The divergence reason of a run that left the domain: |q_u| reached pi/2."""
-        return (f"|{self.angle_name}| reached pi/2 (pendulum past horizontal; normal form "
-                f"undefined)")
-
-    def check_domain(self, x, what: str = "x") -> np.ndarray:
-        """x as an array, or a NormalFormError naming ``what`` if it is outside the domain."""
-        return self._check(x, what)
-
-    def _check(self, x, what: str) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[-1:] != (4,):
-            raise ValueError(f"{what}: expected shape (..., 4), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise NormalFormError(f"{what}: contains nan or inf")
-        qu = x[..., self.unactuated]
-        if np.any(np.abs(qu) >= DOMAIN_LIMIT):
-            worst = float(np.max(np.abs(qu)))
-            raise NormalFormError(
-                f"{what}: the pendulum angle |{self.angle_name}| = {worst:.6g} rad is outside the "
-                f"region |{self.angle_name}| < pi/2 = {DOMAIN_LIMIT:.6g} rad where the normal "
-                f"form (eq. 7) exists")
-        return x
-
-    def in_domain(self, x) -> np.ndarray:
-        """|q_u| < pi/2 at states x (..., 4): a boolean array (...); never raises."""
-        x = np.asarray(x, dtype=np.float64)
-        return np.abs(x[..., self.unactuated]) < DOMAIN_LIMIT
-
     def to_normal(self, x) -> np.ndarray:
         """z = T(x) of eq. (7); x has shape (..., 4)."""
-        x = self._check(x, "x")
+        x = self.check_domain(x, "x")
         ia, iu = self.actuated, self.unactuated
         qu = x[..., iu]
         return np.stack(_normal_coordinates_sc(x[..., ia], x[..., ia + 1], np.sin(qu), np.cos(qu),
@@ -161,7 +134,7 @@ class ShapeVariableNormalForm:
 
     def normal_derivative(self, x, xdot) -> np.ndarray:
         """z' = (dT/dx) x' (eq. 8), given the true x and x'."""
-        x = self._check(x, "x")
+        x = self.check_domain(x, "x")
         xdot = np.asarray(xdot, dtype=np.float64)
         ia, iu = self.actuated, self.unactuated
         a = self.a

@@ -14,7 +14,29 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["ManipulatorPlant"]
+__all__ = ["ManipulatorPlant", "perturbed_copy", "fields_dict"]
+
+
+def perturbed_copy(params, factors: dict, allowed: tuple):
+    """A copy of a frozen parameter dataclass with the fields in ``factors`` multiplied by
+    their factors (each finite and > 0, each field one of ``allowed``), named "... (perturbed)"."""
+    import math
+    from dataclasses import replace
+
+    for k, v in factors.items():
+        if k not in allowed:
+            raise ValueError(f"perturbed: unknown numeric field {k!r}")
+        if not math.isfinite(v) or v <= 0:
+            raise ValueError(f"perturbed: factor for {k} must be finite and > 0, got {v!r}")
+    new = {k: getattr(params, k) * v for k, v in factors.items()}
+    return replace(params, **new, name=f"{params.name} (perturbed)")
+
+
+def fields_dict(params) -> dict:
+    """Every field of a parameter dataclass by name, as its class takes them."""
+    from dataclasses import fields
+
+    return {f.name: getattr(params, f.name) for f in fields(params)}
 
 
 class ManipulatorPlant:

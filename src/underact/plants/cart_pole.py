@@ -42,14 +42,14 @@ weight and the long (24-inch) single inverted pendulum; ``config_ip02.m`` /
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..elements.dc_motor import MotorParams
 from ..parts import Hooks, check_real, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
-from .base import ManipulatorPlant
+from .base import ManipulatorPlant, fields_dict, perturbed_copy
 
 __all__ = [
     "STATE_NAMES",
@@ -108,13 +108,7 @@ class CartPoleParams:
 
     def perturbed(self, **factors: float) -> CartPoleParams:
         """A copy with fields multiplied by the given factors (e.g. ``m=1.25``)."""
-        for k, v in factors.items():
-            if k not in UNCERTAIN_FIELDS + ("g", "B_eq", "B_p"):
-                raise ValueError(f"perturbed: unknown numeric field {k!r}")
-            if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"perturbed: factor for {k} must be finite and > 0, got {v!r}")
-        new = {k: getattr(self, k) * v for k, v in factors.items()}
-        return replace(self, **new, name=f"{self.name} (perturbed)")
+        return perturbed_copy(self, factors, UNCERTAIN_FIELDS + ("g", "B_eq", "B_p"))
 
     def as_array(self) -> np.ndarray:
         """Packed float64 vector of the compiled plant (layout :data:`PACKED`)."""
@@ -122,7 +116,7 @@ class CartPoleParams:
 
     def to_dict(self) -> dict:
         """Every field by name, as :class:`CartPoleParams` takes them."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return fields_dict(self)
 
 
 # The packed layout of the compiled plant, generated from these names.

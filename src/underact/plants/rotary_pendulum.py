@@ -29,7 +29,7 @@ References: docs/model.md (the model, both variants, the parameters and their so
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,7 +37,7 @@ from ..elements.dc_motor import MotorParams
 from ..errors import ConfigError
 from ..parts import Hooks, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
-from .base import ManipulatorPlant
+from .base import ManipulatorPlant, fields_dict, perturbed_copy
 
 __all__ = [
     "STATE_NAMES",
@@ -117,13 +117,7 @@ class RotaryPendulumParams:
 
     def perturbed(self, **factors: float) -> RotaryPendulumParams:
         """A copy with fields multiplied by the given factors (e.g. ``m=1.25``)."""
-        for k, v in factors.items():
-            if k not in UNCERTAIN_FIELDS + ("g", "Dr", "Dp"):
-                raise ValueError(f"perturbed: unknown numeric field {k!r}")
-            if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"perturbed: factor for {k} must be finite and > 0, got {v!r}")
-        new = {k: getattr(self, k) * v for k, v in factors.items()}
-        return replace(self, **new, name=f"{self.name} (perturbed)")
+        return perturbed_copy(self, factors, UNCERTAIN_FIELDS + ("g", "Dr", "Dp"))
 
     def as_array(self) -> np.ndarray:
         """Packed float64 vector of the compiled plant (layout :data:`PACKED`)."""
@@ -131,7 +125,7 @@ class RotaryPendulumParams:
 
     def to_dict(self) -> dict:
         """Every field by name, as :class:`RotaryPendulumParams` takes them."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return fields_dict(self)
 
 
 # The packed layout of the compiled plant: derived K included, generated from these names.
@@ -372,8 +366,9 @@ register_plant(PlantEntry(
     motor=MotorParams(Rm=8.4, kt=0.042, km=0.042, v_max=10.0, name="qube-servo-2"),
     encoder_resolution=(2 * math.pi / 2048, 2 * math.pi / 2048),
     # `python examples/hardware_sweep.py --plant qube-servo-2`: balances 40/40 sampled plants
-    # under the realistic loop at 500 Hz, near upright and from hanging (the tuned gains: none)
-    hardware_poles=tuple(-2.0 * 3.0**k for k in (3, 2, 1, 0)),
+    # near upright under the realistic loop at 500 Hz, and the nominal plant after the
+    # swing-up (24/40 sampled plants from hanging); the tuned gains balance none
+    hardware_poles=tuple(-1.5 * 3.0**k for k in (3, 2, 1, 0)),
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
