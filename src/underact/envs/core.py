@@ -298,11 +298,15 @@ class UnderactuatedEnv(gymnasium.Env):
         self.max_episode_steps = self.batch.max_episode_steps
 
     def reset(self, *, seed=None, options=None):
+        """A new episode: the start (and, with ``uncertainty``, the plant) drawn from
+        ``self.np_random``, or ``options={"x0": [...]}``; returns (observation, info)."""
         super().reset(seed=seed)
         self.batch.reset_one(0, self.np_random, options)
         return self.batch.observe(0), self.batch.info(0)
 
     def step(self, action):
+        """One control period under ``action`` (clipped to the action space): returns
+        (observation, reward, terminated, truncated, info)."""
         self.batch.step(np.asarray(action, float).reshape(1), np.array([True]))
         obs = self.batch.observe(0)
         return (obs, self.batch.reward(0, action), self.batch.terminated(0), False,
@@ -327,6 +331,8 @@ class UnderactuatedVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
+        """Reset every sub-environment: ``seed`` s seeds sub-environment i with s + i (a list
+        gives one seed each); returns (observations, {})."""
         from gymnasium.utils import seeding
 
         if seed is None:
@@ -345,6 +351,9 @@ class UnderactuatedVectorEnv(VectorEnv):
         return obs, {}
 
     def step(self, actions):
+        """One control period of every sub-environment; one that ended on the previous step
+        is reset instead (its action ignored, reward 0): returns (observations, rewards,
+        terminations, truncations, {})."""
         actions = np.asarray(actions, float).reshape(self.num_envs)
         live = ~self._autoreset
         self.batch.step(actions, live)
