@@ -26,9 +26,10 @@ print(f"{system.name}: {system.case} normal form, z1 "
       f"{'in closed form' if system.closed_integral else 'tabulated'}")
 
 nominal = system.params()
-design = ua.FiniteTimeDesign(
+design = ua.FiniteTimeDesign(  # the built-in cart-pole's gains, adapting a (50 1/s)
     name="tuned", beta=tuple(ua.gains_from_poles([-1.3 * 2.75**k for k in range(4)])),
-    gamma=1e-3, rbf=ua.RBFNetwork.grid(4, input_scale=(1.0, 5.0, 1.0, 10.0)))
+    gamma=1e-3, rbf=ua.RBFNetwork.grid(4, input_scale=(1.0, 5.0, 1.0, 10.0)),
+    a_estimator=50.0)
 controllers = {"finite-time": ua.FiniteTimeController(design, nominal),
                "lqr": ua.LQRController(nominal)}
 plants = ua.random_plants(nominal, 50, spread=0.2, seed=1)  # +-20 % on M_c, m, l, J

@@ -24,4 +24,5 @@ system.register(
     scenarios=[Scenario("near-upright", "nominal plant, theta(0) = 0.2 rad",
                         (0.0, 0.0, 0.2, 0.0))],
     tuned_poles=[-1.3 * 2.75**k for k in (3, 2, 1, 0)], tuned_gamma=1e-3,
+    tuned_a_estimator=50.0,  # m_uu/m_au = a / cos(theta): the built-in map, so a adapts
     rbf_input_scale=(1.0, 5.0, 1.0, 10.0))

@@ -86,7 +86,10 @@ def test_their_normal_forms_equal_the_hand_written_ones(which, rng):
     system, nom = BUILDERS[which]()
     ours, theirs = system.plant(), plant_for(nom)
     nf, nfb = ours.normal_form(), theirs.normal_form()
-    assert nf.limit == pytest.approx(math.pi / 2, abs=1e-9)
+    assert nf.domain_limit == pytest.approx(math.pi / 2, abs=1e-9)
+    # the rotary pendulum and the cart-pole have m_uu/m_au = a / cos: the library's own map
+    assert system.a_over_cos == (which != "wheel")
+    assert type(nf) is type(nfb) or which == "wheel"
     x = states(rng)
     np.testing.assert_allclose(nf.to_normal(x), nfb.to_normal(x), rtol=1e-10, atol=1e-11)
     np.testing.assert_allclose(nf.from_normal(nf.to_normal(x)), x, rtol=1e-9, atol=1e-9)
@@ -102,12 +105,13 @@ def test_their_normal_forms_equal_the_hand_written_ones(which, rng):
     np.testing.assert_allclose(input_gain(ours, nf, x), input_gain(theirs, nfb, x), rtol=1e-9)
 
 
-def test_a_closed_loop_on_the_lagrangian_rotary_pendulum_is_the_built_in_one():
-    """tuned-nominal from paper-1 on the scenario's perturbed plant: the same settling time
-    and the same trajectory to round-off (z1 in SymPy's closed form)."""
+@pytest.mark.parametrize("preset", ["tuned", "tuned-nominal"])
+def test_a_closed_loop_on_the_lagrangian_rotary_pendulum_is_the_built_in_one(preset):
+    """The default design (which adapts a) and tuned-nominal from paper-1 on the scenario's
+    perturbed plant: the same settling time and the same trajectory to round-off."""
     system, nom = rotary_system()
-    assert system.closed_integral
-    design = preset_design("tuned-nominal", plant_entry("qube-servo-2"))
+    assert system.closed_integral and system.a_over_cos
+    design = preset_design(preset, plant_entry("qube-servo-2"))
     f = dict(m=1.25, l=0.8, J=1.3, L=1.2, I=0.75)
     x0 = np.array([-math.pi / 4, 0.0, math.pi / 3, 0.0])
     ours = ua.simulate([system.params().perturbed(**f)],

@@ -48,7 +48,7 @@ from .parts import Hooks, check_real
 __all__ = ["System", "system_from_lagrangian", "system_from_matrices",
            "TabulatedIntegral", "GENERATOR_VERSION"]
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 _TABLE_POINTS = 2001  # knots of a tabulated z1 integral over the domain
 
 
@@ -293,6 +293,12 @@ class System:
         register_params_type(self.params_class, self.plant_class)
         register_kind(self.plant_class, replace=True)
 
+    @property
+    def a_over_cos(self) -> bool:
+        """Whether m_uu/m_au = a / cos(q_u) exactly (the rotary pendulum's and the cart-pole's
+        form): then the plant uses the library's own shape-variable normal form."""
+        return hasattr(self.module, "nf_a")
+
     def params(self, **values):
         """Parameters: the defaults given to the system, overridden by ``values``."""
         vals = {**self.defaults, **values}
@@ -393,7 +399,9 @@ def _plant_class(system: System):
                                      *self._p())
 
         def normal_form(self):
-            """The normal form of the system's case, on these (nominal) parameters."""
+            """The normal form of the system's case, on these (nominal) parameters: the
+            library's own :class:`ShapeVariableNormalForm` where m_uu/m_au = a / cos(q_u)
+            (so the estimator of a and a_factor work), else the generated one."""
             return GeneratedNormalForm.build(system, self.params)
 
         @classmethod
@@ -444,8 +452,18 @@ class GeneratedNormalForm(AngleDomain):
             table = TabulatedIntegral.build(lambda q: m.nf_ratio(q, *vals), limit)
         cls = system.nf_class
         nf = cls(system, vals, limit, 1.0, table)
+        if system.a_over_cos:
+            from .normal_forms.shape_variable import ShapeVariableNormalForm
+
+            a = float(m.nf_a(*vals)) if len(vals) else float(m.nf_a(0.0))
+            if not (math.isfinite(a) and a > 0):
+                raise ConfigError(f"{system.name}: m_uu/m_au = a / cos(q_u) with a = {a!r}; the "
+                                  f"normal form needs a > 0 (flip the sign of q_a or q_u)")
+            nf = ShapeVariableNormalForm(a=a, actuated=0, unactuated=2,
+                                         angle_name=system.state_names[2])
+            _check_input_gain(system, system.plant_class(params), nf)
+            return nf
         # the sign of d z2'/d z3 at the origin (section 3 of the docs): flip z3, z4 if < 0
-        from .normal_forms.shape_variable import input_gain
 
         plant = system.plant_class(params)
         eps = 1e-6
@@ -458,15 +476,7 @@ class GeneratedNormalForm(AngleDomain):
                               f"not act on the chain there, so the system is not of the class")
         if d < 0:
             nf = cls(system, vals, limit, -1.0, table)
-        grid = np.zeros((201, 4))
-        grid[:, 2] = np.linspace(-0.98 * limit, 0.98 * limit, 201)
-        g = np.asarray(input_gain(plant, nf, grid), float)
-        if not (np.all(g > 0) or np.all(g < 0)):
-            k = int(np.argmin(np.abs(g)))
-            raise ConfigError(f"{system.name}: the input gain phi_n = d z4'/du vanishes or changes "
-                              f"sign on the domain |{nf.angle_name}| < {limit:.4g} (near "
-                              f"{nf.angle_name} = {grid[k, 2]:.4g}, phi_n = {g[k]:.3g}); "
-                              f"Assumption 2 fails there")
+        _check_input_gain(system, plant, nf)
         return nf
 
     def packed(self) -> np.ndarray:
@@ -550,6 +560,22 @@ class GeneratedNormalForm(AngleDomain):
         return np.stack([xdot[..., 2] + r * xdot[..., 0], xdot[..., 3] + r * xdot[..., 1],
                          s * c * xdot[..., 2],
                          s * (c * xdot[..., 3] + dc * qd * xdot[..., 2])], axis=-1)
+
+
+def _check_input_gain(system, plant, nf) -> None:
+    """phi_n = d z4'/du of one sign on the domain (Assumption 2), or an error naming where."""
+    from .normal_forms.shape_variable import input_gain
+
+    limit = nf.domain_limit
+    grid = np.zeros((201, 4))
+    grid[:, 2] = np.linspace(-0.98 * limit, 0.98 * limit, 201)
+    g = np.asarray(input_gain(plant, nf, grid), float)
+    if not (np.all(g > 0) or np.all(g < 0)):
+        k = int(np.argmin(np.abs(g)))
+        raise ConfigError(f"{system.name}: the input gain phi_n = d z4'/du vanishes or changes "
+                          f"sign on the domain |{nf.angle_name}| < {limit:.4g} (near "
+                          f"{nf.angle_name} = {grid[k, 2]:.4g}, phi_n = {g[k]:.3g}); "
+                          f"Assumption 2 fails there")
 
 
 def _domain(f, what: str, meaning: str) -> float:
@@ -771,6 +797,9 @@ def _derive(M, h, V, q, qd, params, input_vector):
         exprs["nf_mau"] = _function_source("nf_mau", [xu, *P], [Mx[0, 1]])
         exprs["nf_ratio"] = _function_source("nf_ratio", [xu, *P], [ratio])
         exprs["nf_dratio"] = _function_source("nf_dratio", [xu, *P], [sp.diff(ratio, xu)])
+        a_const = sp.simplify(ratio * sp.cos(xu))
+        if xu not in a_const.free_symbols:  # m_uu/m_au = a / cos(q_u): the built-in form
+            exprs["nf_a"] = _function_source("nf_a", list(P) or [xu], [a_const])
         integral = _closed_integral(ratio, xu, s)
         if integral is not None:
             exprs["nf_integral"] = _function_source("nf_integral", [xu, *P], [integral])
