@@ -223,3 +223,17 @@ def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "--scheduler" in err and "127.0.0.1:9" in err
     assert not out.exists()
+
+
+def test_a_half_written_part_does_not_break_reading_the_store(tmp_path):
+    """A process killed inside write_parquet_atomic leaves its temporary file behind; the
+    directory must still read (the temporary name is one pyarrow skips)."""
+    from underact.analysis.montecarlo import temporary_name, write_parquet_atomic
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    write_parquet_atomic(pd.DataFrame({"run_id": [0, 1]}), runs / "part-l00-c00-00000.parquet")
+    assert [p.name for p in runs.iterdir()] == ["part-l00-c00-00000.parquet"]
+    # what a kill between the write and the rename leaves: the temporary name, half a file
+    temporary_name(runs / "part-l00-c00-00001.parquet").write_bytes(b"PAR1")
+    assert list(pd.read_parquet(runs)["run_id"]) == [0, 1]

@@ -179,11 +179,17 @@ def arrow_columns(df):
     return df
 
 
+def temporary_name(path: Path) -> Path:
+    """Where :func:`write_parquet_atomic` writes before the rename: a dot name."""
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
 def write_parquet_atomic(df, path) -> None:
     """Write ``df`` to ``path`` under a temporary name, then rename: a reader never sees
-    half a file."""
+    half a file. The temporary name starts with a dot, which pyarrow's directory reader
+    skips, so the half file of a process killed while writing breaks no later read."""
     path = Path(path)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp = temporary_name(path)
     df.to_parquet(tmp, index=False)
     os.replace(tmp, path)
 
