@@ -82,3 +82,19 @@ def test_fig5_has_units_per_coordinate(runs):
     assert labels[:4] == ["z1 (rad)", "z2 (rad/s)", "z3 (rad)", "z4 (rad/s)"]
     assert labels[5] == "‖Θ̂‖"
     plt.close(fig)
+
+
+def test_decay_keeps_each_controllers_style_across_panels():
+    """A plant without one of the controllers (the inertia wheel has no tuned-nominal) must
+    not shift the others' colours between panels."""
+    import matplotlib.pyplot as plt
+
+    import underact as ua
+    from underact.plotting import figure_decay
+
+    a = ua.run_scenario("near-upright", plant="qube-servo-2", controller="tuned", t_final=0.05)
+    b = ua.run_scenario("near-upright", plant="qube-servo-2", controller="lqr", t_final=0.05)
+    fig = figure_decay({"one": {"tuned": a, "lqr": b}, "two": {"lqr": b}})
+    colour = [{ln.get_label(): ln.get_color() for ln in ax.get_lines()} for ax in fig.axes]
+    assert colour[0]["lqr"] == colour[1]["lqr"] != colour[0]["tuned"]
+    plt.close(fig)

@@ -287,8 +287,11 @@ def figure_overlay(results: dict[str, SimulationResult], title: str):
 def figure_decay(panels: dict[str, dict[str, SimulationResult]]):
     """log ||(q_a, q_u)|| against t for every controller: finite time drops, LQR is a line."""
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.5), squeeze=False)
+    # one style per controller across the panels (a plant may lack one, e.g. tuned-nominal)
+    order = list(dict.fromkeys(name for results in panels.values() for name in results))
     for ax, (plant, results) in zip(axes[0], panels.items(), strict=True):
-        for i, (name, res) in enumerate(results.items()):
+        for name, res in results.items():
+            i = order.index(name)
             n = np.maximum(np.linalg.norm(res.x[:, [0, 2]], axis=1), 1e-16)
             label = name + (" (diverged)" if res.metrics.diverged else "")
             ax.semilogy(res.t, n, color=f"C{i}", lw=1.2, ls=_STYLES[i % 4], label=label)
