@@ -530,15 +530,16 @@ def cmd_hardware_check(args) -> int:
         s for s, sc in entry.scenarios.items() if sc.swing_up]
     for sc in scenarios:
         entry.scenario(sc)
-    from .registry import controller_names
+    from .analysis.compare import available_controllers
 
-    controllers = args.controller or [
-        c for c in controller_names()
-        if c != "paper" and (c != "hardware" or entry.hardware_poles is not None)]
-    _check_controllers(controllers, args.plant, warn=False)
-    physics = ["underact", "mujoco"] if args.physics == "both" else [args.physics]
+    # the loop first: a plant without motor or encoders is the error to name
     loop = realistic_loop(args.plant, rate=args.rate, delay=args.delay,
                           noise_std=(args.noise, args.noise), dt=args.dt)
+    controllers = args.controller or [c for c in available_controllers(args.plant)
+                                      if c != "paper"] + (
+        ["hardware"] if entry.hardware_poles is not None else [])
+    _check_controllers(controllers, args.plant, warn=False)
+    physics = ["underact", "mujoco"] if args.physics == "both" else [args.physics]
     bar = RunProgress("hardware-check", quiet=args.quiet)
     bar.start(len(scenarios) * len(controllers) * len(physics))
     t0 = time.perf_counter()

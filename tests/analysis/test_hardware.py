@@ -69,3 +69,10 @@ def test_bad_input(capsys, argv, option):
     except SystemExit as exc:
         rc = exc.code
     assert rc == 2 and option in capsys.readouterr().err
+
+
+def test_a_plant_without_motor_or_encoders_is_named(capsys):
+    """The inertia wheel's parameter set has no motor or encoder data: hardware-check says
+    so (not that some preset is missing)."""
+    assert main(["hardware-check", "--plant", "inertia-wheel", "--quiet"]) == 2
+    assert "names no motor or encoders" in capsys.readouterr().err
