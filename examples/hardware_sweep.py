@@ -75,8 +75,8 @@ def main() -> None:
         c = FiniteTimeController(d, nom, warn=False)
         t = ua.simulate(plants, c, x0, sensor=loop.sensor, elements=loop.elements,
                         t_final=10.0, save_every=20)
-        balanced = [_balanced(t.run(i)) for i in range(args.plants)]
-        ok = sum(balanced)
+        good = [run for run in (t.run(i) for i in range(args.plants)) if _balanced(run)]
+        ok = len(good)
         ok_swing, nominal_swing = 0, True
         if swing is not None:
             ts = ua.simulate([loop.true_plant] + plants, c,
@@ -85,10 +85,9 @@ def main() -> None:
                              save_every=20)
             nominal_swing = _balanced(ts.run(0))
             ok_swing = sum(_balanced(ts.run(i + 1)) for i in range(args.plants))
-        ru = [np.abs(t.run(i).x[_last(t.run(i)), 2]).max()
-              for i in range(args.plants) if balanced[i]]
-        ra = [np.abs(t.run(i).x[_last(t.run(i)), 0]).max()
-              for i in range(args.plants) if balanced[i]]
+        tails = [run.x[_last(run)] for run in good]
+        ru = [np.abs(x[:, 2]).max() for x in tails]
+        ra = [np.abs(x[:, 0]).max() for x in tails]
         med_u = float(np.median(ru)) if ru else float("nan")
         med_a = float(np.median(ra)) if ra else float("nan")
         swing_col = (f"{'yes' if nominal_swing else 'no':>3s}  {ok_swing:5d}/{args.plants}"

@@ -306,14 +306,16 @@ def cmd_compare(args) -> int:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
     extra = list(args.controller or [])
+    names = {p: available_controllers(p) + extra for p in plants}
     for p in plants:
-        _check_controllers(available_controllers(p) + extra, p, u_max=args.u_max)
+        _check_controllers(names[p], p, u_max=args.u_max)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     t0 = time.perf_counter()
     runs: list = []
     try:
-        run_compare(scenarios, plants, None, extra=extra, u_max=args.u_max, dt=args.dt,
-                    t_final=args.t_final, progress=_progress(args), into=runs)
+        for p in plants:
+            run_compare(scenarios, [p], names[p], u_max=args.u_max, dt=args.dt,
+                        t_final=args.t_final, progress=_progress(args), into=runs)
     except KeyboardInterrupt:
         if runs:
             write_compare(Path(args.out), runs)

@@ -37,13 +37,14 @@ import math
 import os
 import sys
 import tempfile
-from dataclasses import dataclass, field, fields, make_dataclass, replace
+from dataclasses import dataclass, field, make_dataclass
 
 import numpy as np
 
 from .errors import ConfigError
 from .normal_forms.base import AngleDomain
 from .parts import Hooks, check_real
+from .plants.base import fields_dict, perturbed_copy
 
 __all__ = ["System", "system_from_lagrangian", "system_from_matrices",
            "TabulatedIntegral", "GENERATOR_VERSION"]
@@ -262,20 +263,10 @@ class System:
                 check_real("", n, getattr(p, n))
 
         def perturbed(p, **factors):
-            for k, v in factors.items():
-                if k not in system.param_names:
-                    raise ValueError(f"perturbed: unknown numeric field {k!r}")
-                if not math.isfinite(v) or v <= 0:
-                    raise ValueError(f"perturbed: factor for {k} must be finite and > 0, "
-                                     f"got {v!r}")
-            return replace(p, **{k: getattr(p, k) * v for k, v in factors.items()},
-                           name=f"{p.name} (perturbed)")
+            return perturbed_copy(p, factors, system.param_names)
 
         def as_array(p):
             return np.array([getattr(p, n) for n in system.param_names], dtype=np.float64)
-
-        def to_dict(p):
-            return {f.name: getattr(p, f.name) for f in fields(p)}
 
         m = self.module
         to_normal = m.nf_to_normal_shape if self.case == "shape-variable" \
@@ -286,7 +277,7 @@ class System:
         self.params_class = make_dataclass(
             f"{_identifier(self.name)}Params", cls_fields, frozen=True,
             namespace={"__post_init__": _post, "perturbed": perturbed, "as_array": as_array,
-                       "to_dict": to_dict, "system": self})
+                       "to_dict": fields_dict, "system": self})
         self.plant_class = _plant_class(self)
         from .registry import register_kind, register_params_type
 
@@ -437,9 +428,24 @@ class GeneratedNormalForm(AngleDomain):
         return self.system.state_names[2]
 
     @classmethod
-    def build(cls, system: System, params) -> GeneratedNormalForm:
+    def build(cls, system: System, params):
+        """The normal form on ``params``: the library's :class:`ShapeVariableNormalForm`
+        where m_uu/m_au = a / cos(q_u) (its domain is then |q_u| < pi/2), else the generated
+        map, its domain found and its conditions checked."""
         vals = params.as_array()
         m = system.module
+        plant = system.plant_class(params)
+        if system.a_over_cos:
+            from .normal_forms.shape_variable import ShapeVariableNormalForm
+
+            a = float(m.nf_a(*vals)) if len(vals) else float(m.nf_a(0.0))
+            if not (math.isfinite(a) and a > 0):
+                raise ConfigError(f"{system.name}: m_uu/m_au = a / cos(q_u) with a = {a!r}; the "
+                                  f"normal form needs a > 0 (flip the sign of q_a or q_u)")
+            nf = ShapeVariableNormalForm(a=a, actuated=0, unactuated=2,
+                                         angle_name=system.state_names[2])
+            _check_input_gain(system, plant, nf)
+            return nf
         if system.case == "shape-variable":
             limit = _domain(lambda q: m.nf_mau(q, *vals), "m_au", "the inertia coupling "
                             "m_au(q_u), whose ratio m_uu/m_au defines z1 (eq. 7)")
@@ -452,20 +458,7 @@ class GeneratedNormalForm(AngleDomain):
             table = TabulatedIntegral.build(lambda q: m.nf_ratio(q, *vals), limit)
         cls = system.nf_class
         nf = cls(system, vals, limit, 1.0, table)
-        if system.a_over_cos:
-            from .normal_forms.shape_variable import ShapeVariableNormalForm
-
-            a = float(m.nf_a(*vals)) if len(vals) else float(m.nf_a(0.0))
-            if not (math.isfinite(a) and a > 0):
-                raise ConfigError(f"{system.name}: m_uu/m_au = a / cos(q_u) with a = {a!r}; the "
-                                  f"normal form needs a > 0 (flip the sign of q_a or q_u)")
-            nf = ShapeVariableNormalForm(a=a, actuated=0, unactuated=2,
-                                         angle_name=system.state_names[2])
-            _check_input_gain(system, system.plant_class(params), nf)
-            return nf
-        # the sign of d z2'/d z3 at the origin (section 3 of the docs): flip z3, z4 if < 0
-
-        plant = system.plant_class(params)
+        # the sign of d z2'/d z3 at the origin: flip z3, z4 if it is negative
         eps = 1e-6
         x = np.zeros(4)
         x[2] = eps

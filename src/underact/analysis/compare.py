@@ -79,7 +79,7 @@ def available_controllers(plant: str) -> list[str]:
     return out
 
 
-def run_compare(scenarios=None, plants=None, controllers=None, *, extra=(),
+def run_compare(scenarios=None, plants=None, controllers=None, *,
                 u_max: float | None = None, dt: float = 1e-4, t_final: float | None = None,
                 progress: bool = False, into: list | None = None) -> list[CompareRun]:
     """Run each controller on each scenario and plant (same nominal knowledge for all).
@@ -88,9 +88,8 @@ def run_compare(scenarios=None, plants=None, controllers=None, *, extra=(),
     (``reproduce`` scenarios); otherwise every plant must have them. ``controllers`` None:
     :func:`default_controllers`, leaving out on each plant a preset it has no design for
     (``tuned-nominal`` where the default was robust from the start); a controller named
-    explicitly must exist for every plant. ``extra``: more controllers (names or design
-    files) after those. ``into`` (optional) receives each run as soon as it is complete, so a
-    caller that is interrupted keeps the runs already done.
+    explicitly must exist for every plant. ``into`` (optional) receives each run as soon as
+    it is complete, so a caller that is interrupted keeps the runs already done.
     """
     plants = default_plants() if plants is None else plants
     entries = [plant_entry(p) for p in plants]
@@ -100,8 +99,7 @@ def run_compare(scenarios=None, plants=None, controllers=None, *, extra=(),
     runs = [] if into is None else into
     for e in entries:
         nominal = e.params()
-        names = (available_controllers(e.name) if controllers is None
-                 else list(controllers)) + list(extra)
+        names = available_controllers(e.name) if controllers is None else list(controllers)
         for sc in scenarios or e.reproduce_scenarios:
             for name in names:
                 ctrl = make_controller(name, e.name, nominal, u_max=u_max)

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..registry import plant_for
 
-__all__ = ["ControllerBase", "check_part_class"]
+__all__ = ["ControllerBase", "HeldLaw", "check_part_class"]
 
 
 def check_part_class(obj, what: str) -> None:
@@ -103,3 +103,37 @@ class ControllerBase:
     def state_derivative(self, t, x, w=None) -> np.ndarray:
         """w' at states x."""
         return self.evaluate(t, x, w)[1]
+
+
+class HeldLaw:
+    """A controller sampled and held, outside the generic kernel (the MuJoCo loop, the
+    Gymnasium policy): ``law(t, y, w) -> (u, w')`` evaluates its compiled law on the state it
+    sees, and :meth:`advance` integrates its own state w over a hold of ``h`` seconds by RK4
+    with that state held."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self._law = controller.hooks["law"]
+        self._to_normal = controller.normal_form.hooks["to_normal"]
+        self._p = controller.packed()
+        self._nf_p = controller.normal_form.packed()
+        self._z = np.empty(controller.normal_form.n)
+        self._scratch = np.empty(max(1, controller.scratch_size()))
+        self._dw = np.empty(controller.n_states)
+
+    def __call__(self, t, y, w) -> tuple[float, np.ndarray]:
+        """(u, w') at time t, seen state y (contiguous float64) and controller state w."""
+        self._to_normal(y, self._nf_p, self._z)
+        u = self._law(t, y, self._z, np.ascontiguousarray(w), self._p, self._dw,
+                      self._scratch)
+        return u, self._dw.copy()
+
+    def advance(self, t, y, w, h, k1) -> np.ndarray:
+        """w after a hold of h from t with y held; ``k1`` is w' at (t, y, w), from the call
+        that gave the held u."""
+        if not w.size:
+            return w
+        k2 = self(t + h / 2, y, w + h / 2 * k1)[1]
+        k3 = self(t + h / 2, y, w + h / 2 * k2)[1]
+        k4 = self(t + h, y, w + h * k3)[1]
+        return w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)

@@ -125,7 +125,7 @@ class _Batch:
         self.entry = plant_entry(self.plant)
         opts = {"model": self.model} if self.model is not None else {}
         self.nominal = self.entry.params(damping=self.damping, **opts)
-        self.model = plant_for(self.nominal)
+        self.nominal_plant = plant_for(self.nominal)
         if not (math.isfinite(self.control_rate) and self.control_rate > 0):
             raise ConfigError(f"control_rate: must be finite and > 0 (Hz), got "
                               f"{self.control_rate!r}")
@@ -172,7 +172,7 @@ class _Batch:
                                   f"give the action's bound u_max")
         if not (math.isfinite(self.a_max) and self.a_max > 0):
             raise ConfigError(f"u_max: must be finite and > 0, got {self.a_max!r}")
-        self.stepper = _steppers(self.model.hooks["rhs"], apply)
+        self.stepper = _steppers(self.nominal_plant.hooks["rhs"], apply)
         if self.sensors:
             from ..sensors.lab import LabSensors
 
@@ -180,9 +180,9 @@ class _Batch:
                                      resolution=tuple(self.entry.encoder_resolution),
                                      noise_std=(self.noise_std, self.noise_std))
             self.measure = self.sensor.hooks["measure"]
-        self.fields = tuple(self.model.uncertain_fields)
+        self.fields = tuple(self.nominal_plant.uncertain_fields)
         self.X = np.zeros((self.n, 4))
-        self.P = np.tile(self.model.packed(), (self.n, 1))
+        self.P = np.tile(self.nominal_plant.packed(), (self.n, 1))
         self.A_prev = np.zeros(self.n)
         self.U = np.zeros(self.n)
         self.k = np.zeros(self.n, dtype=np.int64)
@@ -197,7 +197,7 @@ class _Batch:
         if self.uncertainty > 0:
             f = rng.uniform(1 - self.uncertainty, 1 + self.uncertainty, size=len(self.fields))
             p = p.perturbed(**dict(zip(self.fields, f.tolist(), strict=True)))
-        self.P[i] = type(self.model)(p).packed()
+        self.P[i] = type(self.nominal_plant)(p).packed()
         if "x0" in options:
             x0 = np.asarray(options["x0"], float)
             if x0.shape != (4,) or not np.all(np.isfinite(x0)):
@@ -387,6 +387,7 @@ class ControllerPolicy:
     """
 
     def __init__(self, controller, env):
+        from ..controllers.base import HeldLaw
         from ..controllers.wrapped import unwrap
 
         batch = getattr(getattr(env, "unwrapped", env), "batch", None)
@@ -397,13 +398,13 @@ class ControllerPolicy:
             raise ConfigError("controller: give it without elements (saturation and the like); "
                               "the environment clips the action at its own bound")
         self.period = batch.period
-        self.motor = batch.entry.motor if batch.motor else None
-        c = self.controller
-        self._law = c.hooks["law"]
-        self._to_normal = c.normal_form.hooks["to_normal"]
-        self._p, self._nf_p = c.packed(), c.normal_form.packed()
-        self._z = np.empty(c.normal_form.n)
-        self._scratch = np.empty(max(1, c.scratch_size()))
+        if batch.motor:
+            from ..elements.dc_motor import DCMotor
+
+            self.motor = DCMotor(batch.entry.motor)  # its volts(): V = u / k_u + k_e q_a'
+        else:
+            self.motor = None
+        self._law = HeldLaw(self.controller)
         self.reset()
 
     def reset(self) -> None:
@@ -411,24 +412,13 @@ class ControllerPolicy:
         self.w = np.ascontiguousarray(self.controller.initial_state(), dtype=np.float64)
         self.t = 0.0
 
-    def _call(self, t, y, w):
-        dw = np.empty_like(w)
-        self._to_normal(y, self._nf_p, self._z)
-        u = self._law(t, y, self._z, np.ascontiguousarray(w), self._p, dw, self._scratch)
-        return u, dw
-
     def __call__(self, obs) -> np.ndarray:
         y = np.ascontiguousarray(np.asarray(obs, float).reshape(4))
-        h = self.period
-        u, k1 = self._call(self.t, y, self.w)
-        if self.w.size:
-            k2 = self._call(self.t + h / 2, y, self.w + h / 2 * k1)[1]
-            k3 = self._call(self.t + h / 2, y, self.w + h / 2 * k2)[1]
-            k4 = self._call(self.t + h, y, self.w + h * k3)[1]
-            self.w = self.w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.t += h
+        u, k1 = self._law(self.t, y, self.w)
+        self.w = self._law.advance(self.t, y, self.w, self.period, k1)
+        self.t += self.period
         if self.motor is not None:
-            u = u / self.motor.force_per_volt + self.motor.emf_per_speed * y[1]
+            u = float(self.motor.volts(u, y[1]))
         return np.array([u], dtype=np.float64)
 
 

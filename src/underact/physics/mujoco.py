@@ -160,18 +160,12 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         s_p = np.asarray(sensor.packed(dt=dt, n_states=4), float)
         s_d = np.array(sensor.initial_discrete(n_states=4), float)
     if controller is not None:
-        law, to_normal = controller.hooks["law"], controller.normal_form.hooks["to_normal"]
-        p, nf_p = controller.packed(), controller.normal_form.packed()
-        z = np.empty(controller.normal_form.n)
-        scratch = np.empty(max(1, controller.scratch_size()))
-        w = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
-        dw = np.empty_like(w)
-        in_domain = controller.normal_form.hooks["in_domain"]
+        from ..controllers.base import HeldLaw
 
-        def call(t, x, wk):
-            to_normal(x, nf_p, z)
-            uk = law(t, x, z, np.ascontiguousarray(wk), p, dw, scratch)
-            return uk, dw.copy()
+        law = HeldLaw(controller)
+        nf_p = controller.normal_form.packed()
+        w = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
+        in_domain = controller.normal_form.hooks["in_domain"]
     from ..observers.standard import ObserverContext, default_observers
     from ..simulation.simulate import RunInfo
 
@@ -206,7 +200,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             diverged, t_div, reason = True, t, "left the normal form's domain"
             break
         if law is not None and active:
-            uk, k1 = call(t, y, w)
+            uk, k1 = law(t, y, w)
         elif law is not None:  # the controller rests: u_cmd = 0, its state held
             uk, k1 = 0.0, np.zeros_like(w)
         elif u is not None:
@@ -234,11 +228,8 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             us.append(float(uk))
         if k == n_steps or stopped:
             break
-        if law is not None and w.size and active:  # RK4 on w with x (or y) held
-            k2 = call(t + dt / 2, y, w + dt / 2 * k1)[1]
-            k3 = call(t + dt / 2, y, w + dt / 2 * k2)[1]
-            k4 = call(t + dt, y, w + dt * k3)[1]
-            w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if law is not None and active:  # RK4 on w with x (or y) held
+            w = law.advance(t, y, w, dt, k1)
         d.ctrl[0] = uk
         d.qfrc_applied[:] = 0.0
         if disturbance is not None:
