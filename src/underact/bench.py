@@ -6,13 +6,24 @@ fixed (``tuned-nominal``) and the 3^4 = 81-node RBF (86 states), no early exit o
 settling. Every method runs in the same process and the same call; the alternatives run on
 a wall-time cap and report the simulated time they reached. Rates are RK4-equivalent
 step·runs per second: ``runs * simulated_time / dt / wall``.
+
+The engine runs twice, side by side: on its lane path (SIMD, W runs per vector) and on its
+scalar path (``lanes=1``), each compiled cold into a fresh cache directory and then loaded
+from that cache by a fresh process. The machine's limit is measured too: the FP64 peak of
+the cores used (vector FMA chains), and the fraction of it the engine reaches, from the
+floating-point operations of one step counted by running the lane kernel's generated code
+as Python (:mod:`underact.simulation.opcount`).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import platform
 import resource
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 
@@ -172,26 +183,105 @@ def _memory_10k(steps: int = 10) -> float:
     return peak / 2**20
 
 
-def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
-                  wall_cap: float = 20.0, seed: int = 0, memory: bool = True,
-                  log=print) -> dict:
-    """Run every method once, in this process; return the report dict (see ``format_report``)."""
-    nominal, ctrl, plants, x0 = _setup(runs, seed)
-    t0 = time.perf_counter()
-    simulate(plants[:1], ctrl, x0[:1], t_final=dt, dt=dt)  # compile or load the cache
-    compile_s = time.perf_counter() - t0
-    results: list[MethodResult] = []
+_LOAD_PROBE = """
+import json, sys, time
+t0 = time.perf_counter()
+from underact.bench import _setup
+from underact.simulation.simulate import simulate
+_, ctrl, plants, x0 = _setup({n}, 0)
+t1 = time.perf_counter()
+simulate(plants, ctrl, x0, t_final={dt!r}, dt={dt!r}, lanes={lanes})
+print(json.dumps({{"import_s": t1 - t0, "first_call_s": time.perf_counter() - t1}}))
+"""
 
-    log(f"engine-batch: {runs} runs x {t_final:g} s ...")
+
+def _cache_load(lanes: int, width: int, dt: float) -> float | None:
+    """Seconds a fresh process takes for its first call of the cached kernel of a path."""
+    code = _LOAD_PROBE.format(n=max(width, 1), dt=dt, lanes=lanes)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=os.environ.copy(), timeout=600)
+    if r.returncode != 0:
+        return None
+    return float(json.loads(r.stdout.strip().splitlines()[-1])["first_call_s"])
+
+
+def _engine(name, plants, ctrl, x0, *, t_final, dt, lanes, log):
+    log(f"{name}: {len(plants)} runs x {t_final:g} s ...")
     cpu0 = _cpu_times()
     t0 = time.perf_counter()
-    batch = simulate(plants, ctrl, x0, t_final=t_final, dt=dt)
+    batch = simulate(plants, ctrl, x0, t_final=t_final, dt=dt, lanes=lanes)
     wall = time.perf_counter() - t0
     steal = _steal_percent(cpu0, _cpu_times())
     steps = float(np.sum(np.round(batch["t_reached"] / dt)))
-    results.append(MethodResult("engine-batch", wall, t_final, steps / wall, runs=runs,
-                                note=f"{int(batch['diverged'].sum())} of {runs} runs diverged"))
     log(f"  {wall:.2f} s, {steps / wall:.3g} step·runs/s")
+    return batch, MethodResult(name, wall, t_final, steps / wall, runs=len(plants),
+                               note=f"{int(batch['diverged'].sum())} of {len(plants)} runs "
+                                    f"diverged"), steal
+
+
+def _step_operations(plants, ctrl, x0, dt: float, width: int) -> dict:
+    """FLOPs and math calls per run and RK4 step, counted on the lane kernel's code run as
+    Python (20 steps of one block)."""
+    from .simulation.opcount import count_operations
+
+    n = 20
+    with count_operations() as c:
+        simulate(plants[:width], ctrl, x0[:width], t_final=n * dt, dt=dt, lanes=width)
+    per = width * n
+    return {"flops_per_step": c.flops / per,
+            "math_calls_per_step": {k: v / per for k, v in sorted(c.math_calls.items())},
+            "note": "counted per run and RK4 step (one FMA = 2 FLOPs; a math call is not "
+                    "counted as FLOPs)"}
+
+
+def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
+                  wall_cap: float = 20.0, seed: int = 0, memory: bool = True,
+                  lanes: int | None = None, cold: bool = True, log=print) -> dict:
+    """Run every method once, in this process; return the report dict (see ``format_report``).
+
+    ``lanes``: the engine's lane width (None: the widest here; 1: the scalar path only).
+    ``cold``: compile into a fresh cache directory (the compile and cache-load times are then
+    those of an empty cache), else use the user's cache.
+    """
+    from .simulation.lanes import fp64_peak, lane_support
+    from .simulation.simulate import _lane_width
+
+    support = lane_support()
+    width = _lane_width(lanes, max(runs, 8 if support.available else 1)) if lanes != 1 else 1
+    cache = tempfile.TemporaryDirectory(prefix="underact-bench-") if cold else None
+    old_cache = os.environ.get("UNDERACT_CACHE_DIR")
+    if cache is not None:
+        os.environ["UNDERACT_CACHE_DIR"] = cache.name
+    try:
+        return _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log,
+                    fp64_peak)
+    finally:
+        if cache is not None:
+            if old_cache is None:
+                os.environ.pop("UNDERACT_CACHE_DIR", None)
+            else:
+                os.environ["UNDERACT_CACHE_DIR"] = old_cache
+            cache.cleanup()
+
+
+def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log, fp64_peak) -> dict:
+    nominal, ctrl, plants, x0 = _setup(runs, seed)
+    paths = [("engine-lanes", width)] if width > 1 else []
+    paths.append(("engine-scalar", 1))
+    compile_s, load_s = {}, {}
+    for name, w in paths:
+        log(f"{name}: compiling ...")
+        t0 = time.perf_counter()
+        simulate(plants[:max(w, 1)], ctrl, x0[:max(w, 1)], t_final=dt, dt=dt, lanes=w)
+        compile_s[name] = time.perf_counter() - t0
+        load_s[name] = _cache_load(w, w, dt)
+    results: list[MethodResult] = []
+    steal = {}
+    batches = {}
+    for name, w in paths:
+        batches[name], res, steal[name] = _engine(name, plants, ctrl, x0, t_final=t_final,
+                                                  dt=dt, lanes=w, log=log)
+        results.append(res)
     log("engine-single ...")
     t0 = time.perf_counter()
     single = simulate(plants[:1], ctrl, x0[:1], t_final=t_final, dt=dt)
@@ -212,16 +302,41 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
     engine_rate = results[0].step_runs_per_s
     for r in results:
         r.ratio_to_engine = r.step_runs_per_s / engine_rate
+    import numba
+
+    threads = numba.get_num_threads()
+    log("FP64 peak of the cores used ...")
+    peak = fp64_peak(threads)
+    lane_kernel = batches[paths[0][0]].info
+    ops = _step_operations(plants, ctrl, x0, dt, width) if width > 1 else None
+    same = None
+    if width > 1:  # outcomes of the two paths, run by run
+        a, b = batches["engine-lanes"], batches["engine-scalar"]
+        same = {"diverged_equal": bool(np.array_equal(a["diverged"], b["diverged"])),
+                "settled_equal": bool(np.array_equal(a["settled"], b["settled"]))}
     report = {
         "machine": f"{platform.machine()} {_cpu_model()}, {_cpu_count()} cores, "
                    f"{platform.python_implementation()} {platform.python_version()}, "
                    f"numba {_numba_version()}",
         "runs": runs, "t_final": t_final, "dt": dt, "wall_cap_s": wall_cap, "seed": seed,
-        "compile_s": compile_s,
-        "steal_percent_engine_batch": steal,
+        "threads": threads,
+        "path": ({"lanes": width, "isa": support.isa, "library": support.library,
+                  "lane_by_lane": lane_kernel.get("lane_fallbacks", [])}
+                 if width > 1 else {"lanes": 1, "reason": support.reason or "asked for"}),
+        "lane_speedup": (results[0].step_runs_per_s / results[1].step_runs_per_s
+                         if width > 1 else None),
+        "lane_outcomes": same,
+        "compile_s": compile_s, "cache_load_s": load_s,
+        "steal_percent": steal,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "fp64_peak": peak,
+        "operations": ops,
         "methods": [asdict(r) for r in results],
     }
+    if ops is not None and np.isfinite(peak["flops_per_s"]):
+        report["fraction_of_peak"] = {
+            r.name: ops["flops_per_step"] * r.step_runs_per_s / peak["flops_per_s"]
+            for r in results if r.name in ("engine-lanes", "engine-scalar")}
     if memory:
         log("memory of a 10 000-run batch ...")
         report["memory_10k_runs_mib"] = _memory_10k()
@@ -271,23 +386,52 @@ def _cpu_count() -> int:
 def format_report(report: dict) -> str:
     """The report of :func:`run_benchmark` as a text table: one line per method, then the
     compile time, peak memory and CPU steal."""
-    lines = [f"machine: {report['machine']}",
+    path = report["path"]
+    if path["lanes"] > 1:
+        fb = path["lane_by_lane"]
+        path_txt = (f"lanes, {path['lanes']} runs per vector ({path['isa']}, vector math from "
+                    f"{path['library']}); lane by lane: {', '.join(fb) if fb else 'nothing'}")
+    else:
+        path_txt = f"scalar ({path['reason']})"
+    lines = [f"machine: {report['machine']}; {report['threads']} threads",
              f"closed loop: qube-servo-2, paper-1 start, +-20% parameters, tuned-nominal design "
              f"(86 states); {report['runs']} runs x {report['t_final']:g} s at dt = "
              f"{report['dt']:g} s",
+             f"engine path: {path_txt}",
              f"{'method':18s} {'wall (s)':>9s} {'simulated (s)':>14s} {'step·runs/s':>12s} "
              f"{'vs engine':>10s}  note"]
+    first = report["methods"][0]["name"]
     for m in report["methods"]:
         speed = 1.0 / m["ratio_to_engine"] if m["ratio_to_engine"] else float("inf")
+        faster = "" if m["name"] == first else f"(engine {speed:.3g}x faster) "
         lines.append(f"{m['name']:18s} {m['wall_s']:9.2f} {m['simulated_s']:14.4g} "
                      f"{m['step_runs_per_s']:12.3g} {m['ratio_to_engine']:10.3g}  "
-                     f"{'' if m['name'] == 'engine-batch' else f'(engine {speed:.3g}x faster) '}"
-                     f"{m['note']}")
-    steal = report.get("steal_percent_engine_batch")
-    lines.append(f"compile/cache load: {report['compile_s']:.2f} s; peak RSS "
-                 f"{report['peak_rss_mib']:.0f} MiB"
-                 + (f"; CPU steal by the host during engine-batch: {steal:.0f} %"
-                    if steal is not None else ""))
+                     f"{faster}{m['note']}")
+    if report.get("lane_speedup"):
+        o = report["lane_outcomes"]
+        lines.append(f"lanes / scalar: {report['lane_speedup']:.2f}x step·runs/s; same "
+                     f"diverged runs: {'yes' if o['diverged_equal'] else 'NO'}, same settled "
+                     f"runs: {'yes' if o['settled_equal'] else 'NO'}")
+    for name in report["compile_s"]:
+        load = report["cache_load_s"].get(name)
+        lines.append(f"{name}: compile {report['compile_s'][name]:.1f} s (empty cache), "
+                     f"cache load {'n/a' if load is None else f'{load:.2f} s'} (fresh process)")
+    pk = report["fp64_peak"]
+    ops = report.get("operations")
+    if ops is not None:
+        calls = ops["math_calls_per_step"]
+        lines.append(f"per run and step: {ops['flops_per_step']:.0f} FLOPs and "
+                     f"{sum(calls.values()):.0f} math calls ("
+                     + ", ".join(f"{k} {v:.0f}" for k, v in calls.items()) + ")")
+    if np.isfinite(pk["flops_per_s"]):
+        frac = report.get("fraction_of_peak", {})
+        lines.append(f"FP64 peak of the {pk['threads']} threads: {pk['flops_per_s'] / 1e9:.1f} "
+                     f"GFLOP/s measured ({pk['note']})"
+                     + "".join(f"; {k} reaches {100 * v:.1f} %" for k, v in frac.items()))
+    steal = report.get("steal_percent", {})
+    lines.append(f"peak RSS {report['peak_rss_mib']:.0f} MiB"
+                 + "".join(f"; CPU steal by the host during {k}: {v:.0f} %"
+                           for k, v in steal.items() if v is not None))
     if "memory_10k_runs_mib" in report:
         lines.append(f"10 000 runs without trajectories: +{report['memory_10k_runs_mib']:.0f} MiB")
     return "\n".join(lines)

@@ -4,7 +4,7 @@
     underact run SCENARIO [--controller tuned|paper] [...]   one run
     underact compare [SCENARIO...] [--plant] [--out DIR] [--u-max U]   all controllers
     underact tune SCENARIO... --u-max U [--budget N] [--out FILE.toml]    gain search
-    underact bench [--runs N] [--t-final T] [--dt DT] [--json FILE]   engine benchmark
+    underact bench [--runs N] [--t-final T] [--lanes W] [--json FILE] engine benchmark
     underact list                                    plants, scenarios, controllers
 """
 
@@ -282,6 +282,12 @@ def cmd_list(args) -> int:
     return 0
 
 
+def _lanes_arg(v: str) -> int:
+    if v not in ("1", "4", "8"):
+        raise argparse.ArgumentTypeError(f"--lanes: must be 1 (scalar), 4 or 8, got {v!r}")
+    return int(v)
+
+
 def cmd_bench(args) -> int:
     from .bench import format_report, main_json, run_benchmark
 
@@ -289,6 +295,7 @@ def cmd_bench(args) -> int:
         args.runs, args.t_final, args.wall_cap, args.no_memory = 20, 1.0, 1.5, True
     report = run_benchmark(runs=args.runs, t_final=args.t_final, dt=args.dt,
                            wall_cap=args.wall_cap, seed=args.seed, memory=not args.no_memory,
+                           lanes=args.lanes, cold=not args.warm,
                            log=lambda msg: print(msg, file=sys.stderr))
     print(format_report(report))
     if args.json:
@@ -1018,6 +1025,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a smoke run in under 20 s once compiled: 20 runs of 1 s, a 1.5 s cap "
                         "per alternative, no memory probe (overrides --runs, --t-final, "
                         "--wall-cap, --no-memory)")
+    b.add_argument("--lanes", type=_lanes_arg, default=None,
+                   help="the engine's SIMD lanes: 4 or 8 runs per vector, or 1 for the scalar "
+                        "path alone (default: the widest this machine runs, timed side by "
+                        "side with the scalar path)")
+    b.add_argument("--warm", action="store_true",
+                   help="use the kernel cache as it is (default: compile into a fresh one, "
+                        "so that compile and cache-load times are those of an empty cache)")
     b.add_argument("--json", default=None, metavar="FILE", help="also write the numbers here")
     b.set_defaults(func=cmd_bench)
     return p

@@ -79,9 +79,10 @@ def homogeneous_exponents(n: int, tau: float | Fraction | None = None) -> np.nda
 
 @hook
 def spow_nb(x, p):
-    """Compiled scalar :func:`spow` (0 at x = 0, never x**p of a negative x)."""
-    if x > 0.0:
-        return x**p
-    if x < 0.0:
-        return -((-x) ** p)
-    return 0.0
+    """Compiled scalar :func:`spow` (0 at x = 0, never x**p of a negative x).
+
+    Branch-free: one power and two selects, so that its lane version
+    (:mod:`underact.simulation.vectorize`) costs one vector power, not one per branch.
+    """
+    r = abs(x) ** p
+    return r if x > 0.0 else (-r if x < 0.0 else 0.0)

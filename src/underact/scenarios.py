@@ -120,6 +120,17 @@ def _scenario_parts(scenario, plant, controller, u_max, elements, t_final, dampi
             sc.t_final if t_final is None else t_final)
 
 
+def _stored_lanes(cfg: dict):
+    """The path a stored run took: its lane width (1: scalar), where this machine runs it
+    (the same path reproduces the row bit for bit); else the automatic choice."""
+    w = cfg.get("lanes")
+    if w is None or w == 1:
+        return w
+    from .simulation.lanes import lane_support
+
+    return w if w in lane_support().widths else None
+
+
 def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResult:
     """Re-run a simulation from the ``config`` a result saved (``result.config``)."""
     if not isinstance(cfg, dict):
@@ -141,6 +152,7 @@ def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResu
         table = simulate(plant, ctrl, np.asarray(cfg["x0"], float), elements=elements,
                          sensor=sensor, disturbance=dist, observers=observers, t_final=cfg["t_final"],
                          dt=cfg["dt"], save_every=cfg["save_every"], seeds=cfg.get("seed"),
+                         lanes=_stored_lanes(cfg),
                          labels=labels, progress=progress)
     except KeyError as exc:
         raise ConfigError(f"config: missing field {exc.args[0]!r}") from None

@@ -105,6 +105,7 @@ def simulate(
     seeds=None,
     labels: dict | None = None,
     progress: bool = False,
+    lanes: int | None = None,
 ) -> RunTable:
     """Simulate closed loops with the compiled RK4 kernel; one row per run.
 
@@ -141,6 +142,12 @@ def simulate(
         Extra columns, each a value for all runs or a list of one per run.
     progress : bool
         Show a progress bar on stderr.
+    lanes : int or None
+        Runs per SIMD vector: None picks the widest this machine runs (8 with AVX-512, 4
+        with AVX2) for a batch of at least that many runs, else the scalar path (also where
+        glibc's vector math library is missing, which is said once); 1 forces the scalar
+        path, 4 or 8 a width. Both
+        paths give the same outcomes (:mod:`underact.simulation.vectorize`).
 
     Returns
     -------
@@ -333,6 +340,24 @@ def simulate(
     out_u = np.zeros((B, S))
     META = np.zeros((B, K.N_META))
 
+    width = _lane_width(lanes, B)
+    state = (X.copy(), D.copy(), ACC.copy())  # the start, for a block rerun on the scalar path
+    if width > 1:
+        lk = K.build_lane_kernel(spec, width)
+        n_blk = -(-B // width)
+        XL, DL, ACCL, PL = (_to_lanes(A, width, n_blk) for A in (X, D, ACC, P))
+        NU = np.zeros((n_blk, 1))
+
+        run_lanes = lk.run_lanes if K.LANE_RUNNER is None else K.LANE_RUNNER(lk)
+
+        def step_batch(k0, k1):
+            run_lanes(XL, DL, ACCL, PL, LAY, k0, k1, dt, int(save_every), out_t, out_X,
+                         out_u, META, NU, B)
+    else:
+        def step_batch(k0, k1):
+            kern.run_batch(X, D, ACC, P, LAY, k0, k1, dt, int(save_every), out_t, out_X, out_u,
+                           META)
+
     chunk = max(1, min(n_steps, int(round(0.5 / dt)))) if progress else n_steps
     bar = None
     if progress:
@@ -344,8 +369,7 @@ def simulate(
     k = 0
     while k < n_steps:
         k_next = min(n_steps, k + chunk)
-        kern.run_batch(X, D, ACC, P, LAY, k, k_next, dt, int(save_every), out_t, out_X, out_u,
-                       META)
+        step_batch(k, k_next)
         if bar is not None:
             bar.update(k_next - k)
         k = k_next
@@ -353,6 +377,22 @@ def simulate(
             break
     if bar is not None:
         bar.close()
+    lane_info = {"lanes": width}
+    if width > 1:
+        for A, AL in ((X, XL), (D, DL), (ACC, ACCL)):
+            A[:] = _from_lanes(AL, B)
+        redo = np.flatnonzero(np.repeat(NU[:, 0] != 0.0, width)[:B])
+        if redo.size:  # a block whose runs differ in a loop bound: the scalar path, from 0
+            sub = [np.ascontiguousarray(a[redo]) for a in state] + [P[redo]]
+            o_t, o_X, o_u = np.zeros_like(out_t[redo]), np.zeros_like(out_X[redo]), \
+                np.zeros_like(out_u[redo])
+            meta = np.zeros_like(META[redo])
+            kern.run_batch(sub[0], sub[1], sub[2], np.ascontiguousarray(sub[3]), LAY, 0,
+                           n_steps, dt, int(save_every), o_t, o_X, o_u, meta)
+            X[redo], D[redo], ACC[redo] = sub[0], sub[1], sub[2]
+            out_t[redo], out_X[redo], out_u[redo], META[redo] = o_t, o_X, o_u, meta
+        lane_info.update({"lane_kernel": lk.key, "lane_kernel_path": str(lk.path),
+                          "lane_fallbacks": list(lk.fallbacks), "scalar_reruns": int(redo.size)})
     n_saved = META[:, K.META_N_SAVED].astype(np.int64)
     t_end = n_steps * dt
     for b in range(B):  # the final state is always the last sample
@@ -428,11 +468,58 @@ def simulate(
             "save_every": int(save_every) if keep else None,
             "seed": seeds_l[b],
             "n_controller_states": n_w,
+            "lanes": width,  # the path (1: scalar); the same path repeats a run bit for bit
         })
     return RunTable(rows, configs, trajectories=(out_t, out_X, out_u, n_saved, nx),
                     normal_forms=nfs, state_names=ctx.state_names,
                     state_units=tuple(p0.state_units), input_unit=p0.input_unit,
-                    info={"kernel": kern.key, "kernel_path": str(kern.path)})
+                    info={"kernel": kern.key, "kernel_path": str(kern.path), **lane_info})
+
+
+_SAID: set = set()
+
+
+def _lane_width(lanes, B: int) -> int:
+    """Runs per vector for a batch of B runs: 1 is the scalar path."""
+    from .lanes import lane_support
+
+    if lanes is not None and (isinstance(lanes, bool) or lanes not in (1, 4, 8)):
+        raise ConfigError(f"lanes: must be None (automatic), 1 (scalar), 4 or 8, got {lanes!r}")
+    if lanes == 1:
+        return 1
+    support = lane_support()
+    if not support.available:
+        if lanes is not None:
+            raise ConfigError(f"lanes: {lanes} runs per vector is not available here: "
+                              f"{support.reason}")
+        if support.reason not in _SAID:
+            _SAID.add(support.reason)
+            import warnings
+
+            warnings.warn(f"underact: the scalar path runs every simulation here: "
+                          f"{support.reason}", RuntimeWarning, stacklevel=3)
+        return 1
+    if lanes is None:  # one full vector at least: fewer runs are faster on the scalar path's
+        return support.width if B >= support.width else 1  # threads
+    if lanes not in support.widths:
+        raise ConfigError(f"lanes: {lanes} runs per vector is not available here (this CPU "
+                          f"runs {', '.join(map(str, support.widths))})")
+    return lanes
+
+
+def _to_lanes(A: np.ndarray, width: int, n_blk: int) -> np.ndarray:
+    """(B, n) per-run rows as (blocks, n, width) lane arrays; the last block is padded with
+    copies of the last run (its lanes are never active)."""
+    B, n = A.shape
+    pad = n_blk * width - B
+    if pad:
+        A = np.concatenate([A, np.repeat(A[-1:], pad, axis=0)])
+    return np.ascontiguousarray(A.reshape(n_blk, width, n).transpose(0, 2, 1))
+
+
+def _from_lanes(AL: np.ndarray, B: int) -> np.ndarray:
+    n_blk, n, width = AL.shape
+    return AL.transpose(0, 2, 1).reshape(n_blk * width, n)[:B]
 
 
 def config_json(cfg: dict) -> str:

@@ -1,0 +1,671 @@
+"""SIMD lanes: W runs side by side, one per slot of a vector register.
+
+A lane value is an LLVM vector ``<W x double>`` (``LaneVec``) or ``<W x i1>`` (``LaneMask``,
+one boolean per run); lane arrays are C-ordered 2-D float64 arrays ``(entries, W)``, row i
+holding entry i of every run of the block. The operations below are numba intrinsics on
+those values: arithmetic, comparisons, selects, row loads and masked stores, and the
+vector math of glibc's ``libmvec`` (``_ZGVeN8v_exp`` on AVX-512, ``_ZGVdN4v_exp`` on AVX2;
+at most 4 ulp from the correctly rounded value). No part is written against them: the
+vectorizer (:mod:`underact.simulation.vectorize`) rewrites a part's scalar hook into calls
+of these operations.
+
+:func:`lane_support` decides once per process whether the lane path can run here (x86-64
+with AVX-512 or AVX2 and FMA, and a glibc ``libmvec`` with the vector exp, log, sin, cos and
+pow) and why not otherwise; a function libmvec lacks (e.g. atanh before glibc 2.35) runs
+lane by lane through the scalar libm, inside the vector code.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import math
+import os
+import platform
+import threading
+from dataclasses import dataclass
+
+import numba
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic, models, register_model
+
+__all__ = ["LaneSupport", "lane_support", "lane_ops", "LaneVec", "LaneMask", "MATH_FUNCTIONS"]
+
+# the fast-math flags of the scalar parts (underact.parts.FASTMATH), on every vector op
+_FLAGS = ("contract", "reassoc", "nsz", "arcp")
+
+# math functions of the vectorizer: name -> (number of arguments, libmvec base name)
+MATH_FUNCTIONS = {"exp": 1, "log": 1, "sin": 1, "cos": 1, "tan": 1, "atanh": 1, "tanh": 1,
+                  "asinh": 1, "acosh": 1, "sinh": 1, "cosh": 1, "atan": 1, "asin": 1,
+                  "acos": 1, "expm1": 1, "log1p": 1, "log2": 1, "log10": 1, "cbrt": 1,
+                  "pow": 2, "atan2": 2, "hypot": 2}
+_REQUIRED = ("exp", "log", "sin", "cos", "pow")
+
+
+class LaneVec(types.Type):
+    """W float64 values, one per run of a lane block."""
+
+    def __init__(self, width: int):
+        self.width = width
+        super().__init__(name=f"LaneVec({width})")
+
+
+class LaneMask(types.Type):
+    """W booleans, one per run of a lane block."""
+
+    def __init__(self, width: int):
+        self.width = width
+        super().__init__(name=f"LaneMask({width})")
+
+
+@register_model(LaneVec)
+class _VecModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, ir.VectorType(ir.DoubleType(), fe_type.width))
+
+
+@register_model(LaneMask)
+class _MaskModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, ir.VectorType(ir.IntType(1), fe_type.width))
+
+
+@dataclass(frozen=True)
+class LaneSupport:
+    """Whether the lane path runs here: ``width`` > 1 runs per vector, else ``reason``."""
+
+    width: int
+    reason: str
+    isa: str = ""
+    library: str = ""
+    vector_math: tuple = ()  # the functions libmvec provides at this width
+    widths: tuple = ()  # every lane width this machine runs (4 on AVX2, 4 and 8 on AVX-512)
+
+    @property
+    def available(self) -> bool:
+        """True where the lane path runs (a width above 1)."""
+        return self.width > 1
+
+
+_SUPPORT: LaneSupport | None = None
+_SUPPORT_LOCK = threading.Lock()
+
+
+def _variant(isa: str, width: int, name: str) -> str:
+    return f"_ZGV{isa}N{width}{'v' * MATH_FUNCTIONS[name]}_{name}"
+
+
+def lane_support() -> LaneSupport:
+    """Probe the CPU and libmvec once; load libmvec into the process for the JIT."""
+    global _SUPPORT
+    with _SUPPORT_LOCK:
+        if _SUPPORT is None:
+            _SUPPORT = _probe()
+        return _SUPPORT
+
+
+def _probe() -> LaneSupport:
+    if os.environ.get("UNDERACT_LANES", "").strip() in ("1", "0", "off", "scalar"):
+        return LaneSupport(1, "UNDERACT_LANES asks for the scalar path")
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        return LaneSupport(1, f"no vector math library on {platform.system()} "
+                              f"{platform.machine()} (the lane path needs glibc's libmvec "
+                              f"on x86-64)")
+    import llvmlite.binding as llb
+
+    feats = llb.get_host_cpu_features()
+    if feats.get("avx512f", False):
+        isa, width = "e", 8
+    elif feats.get("avx2", False) and feats.get("fma", False):
+        isa, width = "d", 4
+    else:
+        return LaneSupport(1, "the CPU has neither AVX-512 nor AVX2 with FMA")
+    if os.environ.get("UNDERACT_LANES", "").strip() == "4" and width == 8:
+        isa, width = "d", 4
+    path = ctypes.util.find_library("mvec") or "libmvec.so.1"
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError:
+        return LaneSupport(1, f"glibc's vector math library libmvec was not found ({path})")
+    have = tuple(n for n in MATH_FUNCTIONS if hasattr(lib, _variant(isa, width, n)))
+    missing = [n for n in _REQUIRED if n not in have]
+    if missing:
+        return LaneSupport(1, f"libmvec ({path}) lacks the {width}-wide "
+                              f"{', '.join(missing)} (glibc older than 2.22?)")
+    llb.load_library_permanently(path)  # the JIT resolves _ZGV* symbols from here
+    isa_name = "AVX-512" if isa == "e" else "AVX2"
+    widths = (4, 8) if width == 8 else (4,)
+    return LaneSupport(width, "", isa=isa_name, library=path, vector_math=have, widths=widths)
+
+
+def _vector_functions(width: int) -> tuple:
+    """The math functions libmvec provides at a width (``_ZGVdN4*`` AVX2, ``_ZGVeN8*``)."""
+    support = lane_support()
+    lib = ctypes.CDLL(support.library)
+    return tuple(n for n in MATH_FUNCTIONS if hasattr(lib, _variant(_isa(width), width, n)))
+
+
+def _isa(width: int) -> str:
+    return "e" if width == 8 else "d"
+
+
+# --- the operations ----------------------------------------------------------------------------
+_OPS: dict[int, dict] = {}
+
+
+def lane_ops(width: int) -> dict:
+    """The lane operations for vectors of ``width`` runs: name -> numba intrinsic or njit
+    function, to be injected as globals ``V_<name>`` of a generated module."""
+    if width not in _OPS:
+        _OPS[width] = _build_ops(width)
+    return _OPS[width]
+
+
+def _build_ops(W: int) -> dict:  # noqa: C901 - one table of small intrinsics
+    vty = LaneVec(W)
+    mty = LaneMask(W)
+    dbl = ir.DoubleType()
+    llv = ir.VectorType(dbl, W)
+    llm = ir.VectorType(ir.IntType(1), W)
+    support = lane_support()
+    if W not in support.widths:
+        raise ValueError(f"lanes: {W} runs per vector is not available here "
+                         f"({support.reason or 'widths ' + str(support.widths)})")
+    have = _vector_functions(W)
+    ops: dict = {}
+
+    def splat(builder, val, ty):
+        """A scalar numba value of type ty as a vector of W doubles."""
+        if isinstance(ty, LaneVec):
+            return val
+        if isinstance(ty, LaneMask):
+            return builder.uitofp(val, llv)
+        if isinstance(ty, types.Boolean):
+            val = builder.uitofp(val, dbl)
+        elif isinstance(ty, types.Integer):
+            val = builder.sitofp(val, dbl) if ty.signed else builder.uitofp(val, dbl)
+        elif ty != types.float64:
+            val = builder.fpext(val, dbl) if ty == types.float32 else val
+        vec = ir.Constant(llv, ir.Undefined)
+        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), 0))
+        return builder.shuffle_vector(vec, vec, ir.Constant(ir.VectorType(ir.IntType(32), W),
+                                                            [0] * W))
+
+    def msplat(builder, val, ty):
+        if isinstance(ty, LaneMask):
+            return val
+        if not isinstance(ty, types.Boolean):
+            raise TypeError(f"lane mask from {ty}")
+        vec = ir.Constant(llm, ir.Undefined)
+        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), 0))
+        return builder.shuffle_vector(vec, vec, ir.Constant(ir.VectorType(ir.IntType(32), W),
+                                                            [0] * W))
+
+    def is_num(t):
+        return isinstance(t, (LaneVec, types.Number, types.Boolean))
+
+    def is_maskish(t):
+        return isinstance(t, (LaneMask, types.Boolean))
+
+    def binary(name, emit):
+        @intrinsic
+        def op(typingctx, a, b):
+            if not (is_num(a) and is_num(b)):
+                return None
+
+            def codegen(context, builder, sig, args):
+                return emit(builder, splat(builder, args[0], sig.args[0]),
+                            splat(builder, args[1], sig.args[1]))
+            return vty(a, b), codegen
+        ops[name] = op
+
+    binary("add", lambda b, x, y: b.fadd(x, y, flags=_FLAGS))
+    binary("sub", lambda b, x, y: b.fsub(x, y, flags=_FLAGS))
+    binary("mul", lambda b, x, y: b.fmul(x, y, flags=_FLAGS))
+    binary("div", lambda b, x, y: b.fdiv(x, y, flags=_FLAGS))
+    # Python's min(a, b) is a unless b < a; max(a, b) is a unless b > a
+    binary("min", lambda b, x, y: b.select(b.fcmp_ordered("<", y, x), y, x))
+    binary("max", lambda b, x, y: b.select(b.fcmp_ordered(">", y, x), y, x))
+
+    def compare(name, opstr, ordered=True):
+        @intrinsic
+        def op(typingctx, a, b):
+            if not (is_num(a) and is_num(b)):
+                return None
+
+            def codegen(context, builder, sig, args):
+                x = splat(builder, args[0], sig.args[0])
+                y = splat(builder, args[1], sig.args[1])
+                if ordered:
+                    return builder.fcmp_ordered(opstr, x, y)
+                return builder.fcmp_unordered(opstr, x, y)
+            return mty(a, b), codegen
+        ops[name] = op
+
+    compare("lt", "<")
+    compare("le", "<=")
+    compare("gt", ">")
+    compare("ge", ">=")
+    compare("eq", "==")
+    compare("ne", "!=", ordered=False)  # Python: nan != nan
+
+    def unary(name, emit):
+        @intrinsic
+        def op(typingctx, a):
+            if not is_num(a):
+                return None
+
+            def codegen(context, builder, sig, args):
+                return emit(builder, splat(builder, args[0], sig.args[0]))
+            return vty(a), codegen
+        ops[name] = op
+
+    def llvm_intrinsic(builder, name, x):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(llv, [llv]),
+                                            f"llvm.{name}.v{W}f64")
+        return builder.call(fn, [x])
+
+    unary("neg", lambda b, x: b.fneg(x, flags=_FLAGS))
+    unary("abs", lambda b, x: llvm_intrinsic(b, "fabs", x))
+    unary("sqrt", lambda b, x: llvm_intrinsic(b, "sqrt", x))
+    unary("floor", lambda b, x: llvm_intrinsic(b, "floor", x))
+    unary("ceil", lambda b, x: llvm_intrinsic(b, "ceil", x))
+    unary("trunc", lambda b, x: llvm_intrinsic(b, "trunc", x))  # Python's int() of a float
+    unary("bc", lambda b, x: x)
+
+    def mask_op(name, emit, nargs):
+        if nargs == 1:
+            @intrinsic
+            def op(typingctx, a):
+                if not is_maskish(a):
+                    return None
+
+                def codegen(context, builder, sig, args):
+                    return emit(builder, msplat(builder, args[0], sig.args[0]))
+                return mty(a), codegen
+        else:
+            @intrinsic
+            def op(typingctx, a, b):
+                if not (is_maskish(a) and is_maskish(b)):
+                    return None
+
+                def codegen(context, builder, sig, args):
+                    return emit(builder, msplat(builder, args[0], sig.args[0]),
+                                msplat(builder, args[1], sig.args[1]))
+                return mty(a, b), codegen
+        ops[name] = op
+
+    ones = ir.Constant(llm, [1] * W)
+    mask_op("mbc", lambda b, x: x, 1)
+    mask_op("mnot", lambda b, x: b.xor(x, ones), 1)
+    mask_op("mand", lambda b, x, y: b.and_(x, y), 2)
+    mask_op("mor", lambda b, x, y: b.or_(x, y), 2)
+    mask_op("mandnot", lambda b, x, y: b.and_(x, b.xor(y, ones)), 2)
+
+    @intrinsic
+    def isfinite(typingctx, a):
+        if not is_num(a):
+            return None
+
+        def codegen(context, builder, sig, args):
+            x = llvm_intrinsic(builder, "fabs", splat(builder, args[0], sig.args[0]))
+            # no fast-math flags: "one" is false for nan and for inf
+            return builder.fcmp_ordered("!=", x, ir.Constant(llv, [math.inf] * W))
+        return mty(a), codegen
+    ops["isfinite"] = isfinite
+
+    @intrinsic
+    def select(typingctx, m, a, b):
+        if not (is_maskish(m) and is_num(a) and is_num(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.select(msplat(builder, args[0], sig.args[0]),
+                                  splat(builder, args[1], sig.args[1]),
+                                  splat(builder, args[2], sig.args[2]))
+        return vty(m, a, b), codegen
+    ops["select"] = select
+
+    @intrinsic
+    def mselect(typingctx, m, a, b):
+        if not (is_maskish(m) and is_maskish(a) and is_maskish(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.select(msplat(builder, args[0], sig.args[0]),
+                                  msplat(builder, args[1], sig.args[1]),
+                                  msplat(builder, args[2], sig.args[2]))
+        return mty(m, a, b), codegen
+    ops["mselect"] = mselect
+
+    @intrinsic
+    def tofloat(typingctx, m):  # a mask as 1.0 / 0.0
+        if not is_maskish(m):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.uitofp(msplat(builder, args[0], sig.args[0]), llv)
+        return vty(m), codegen
+    ops["tofloat"] = tofloat
+
+    @intrinsic
+    def tomask(typingctx, a):  # Python truth of a number: a != 0
+        if not is_num(a):
+            return None
+
+        def codegen(context, builder, sig, args):
+            x = splat(builder, args[0], sig.args[0])
+            return builder.fcmp_unordered("!=", x, ir.Constant(llv, [0.0] * W))
+        return mty(a), codegen
+    ops["tomask"] = tomask
+
+    @intrinsic
+    def bits(typingctx, m):  # the mask as an integer, bit l = lane l
+        if not isinstance(m, LaneMask):
+            return None
+
+        def codegen(context, builder, sig, args):
+            v = builder.bitcast(args[0], ir.IntType(W))
+            return builder.zext(v, ir.IntType(64))
+        return types.int64(m), codegen
+    ops["bits"] = bits
+
+    def mask_reduce(name, emit, restype):
+        @intrinsic
+        def op(typingctx, m):
+            if not is_maskish(m):
+                return None
+
+            def codegen(context, builder, sig, args):
+                bitsv = builder.bitcast(msplat(builder, args[0], sig.args[0]), ir.IntType(W))
+                return emit(builder, bitsv)
+            return restype(m), codegen
+        ops[name] = op
+
+    iw = ir.IntType(W)
+    mask_reduce("any", lambda b, v: b.icmp_unsigned("!=", v, ir.Constant(iw, 0)),
+                types.boolean)
+    mask_reduce("all", lambda b, v: b.icmp_unsigned("==", v, ir.Constant(iw, (1 << W) - 1)),
+                types.boolean)
+
+    def _first(b, v):  # index of the lowest set bit; 0 for no lane
+        fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(iw, [iw, ir.IntType(1)]),
+                                            f"llvm.cttz.i{W}")
+        tz = b.call(fn, [v, ir.Constant(ir.IntType(1), 0)])
+        tz = b.select(b.icmp_unsigned("==", v, ir.Constant(iw, 0)), ir.Constant(iw, 0), tz)
+        return b.zext(tz, ir.IntType(64))
+    mask_reduce("first", _first, types.int64)
+
+    @intrinsic
+    def mlane(typingctx, m, i):
+        if not is_maskish(m) or not isinstance(i, types.Integer):
+            return None
+
+        def codegen(context, builder, sig, args):
+            idx = context.cast(builder, args[1], sig.args[1], types.int32)
+            return builder.extract_element(msplat(builder, args[0], sig.args[0]), idx)
+        return types.boolean(m, i), codegen
+    ops["mlane"] = mlane
+
+    @intrinsic
+    def lane(typingctx, a, i):  # float value of lane i
+        if not isinstance(a, LaneVec) or not isinstance(i, types.Integer):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.extract_element(args[0], builder.trunc(args[1], ir.IntType(32))
+                                           if args[1].type.width > 32 else args[1])
+        return types.float64(a, i), codegen
+    ops["lane"] = lane
+
+    @intrinsic
+    def insert(typingctx, a, i, x):
+        if not isinstance(a, LaneVec) or not isinstance(i, types.Integer) or not is_num(x):
+            return None
+
+        def codegen(context, builder, sig, args):
+            val = context.cast(builder, args[2], sig.args[2], types.float64)
+            idx = builder.trunc(args[1], ir.IntType(32)) if args[1].type.width > 32 else args[1]
+            return builder.insert_element(args[0], val, idx)
+        return vty(a, i, x), codegen
+    ops["insert"] = insert
+
+    @intrinsic
+    def minsert(typingctx, a, i, x):
+        if not isinstance(a, LaneMask) or not isinstance(i, types.Integer) \
+                or not isinstance(x, types.Boolean):
+            return None
+
+        def codegen(context, builder, sig, args):
+            idx = builder.trunc(args[1], ir.IntType(32)) if args[1].type.width > 32 else args[1]
+            return builder.insert_element(args[0], args[2], idx)
+        return mty(a, i, x), codegen
+    ops["minsert"] = minsert
+
+    def row_pointer(context, builder, aryty, ary, row):
+        """Row ``row`` of a lane array. Lane arrays are rows of W contiguous doubles (the
+        engine makes them C-ordered (.., W) and slices their first axis only), so the row
+        stride is the constant 8 W: no stride is read, and LLVM folds the offsets."""
+        arr = context.make_array(aryty)(context, builder, ary)
+        return builder.gep(builder.bitcast(arr.data, llv.as_pointer()), [row], inbounds=True)
+
+    def is_lane_array(a):
+        return isinstance(a, types.Array) and a.ndim == 2 and a.dtype == types.float64
+
+    @intrinsic
+    def load(typingctx, arr, row):
+        """Row ``row`` of a lane array: entry ``row`` of every run."""
+        if not is_lane_array(arr) or not isinstance(row, types.Integer):
+            return None
+
+        def codegen(context, builder, sig, args):
+            row_ = context.cast(builder, args[1], sig.args[1], types.int64)
+            ptr = row_pointer(context, builder, sig.args[0], args[0], row_)
+            return builder.load(ptr, align=8)
+        return vty(arr, row), codegen
+    ops["load"] = load
+
+    @intrinsic
+    def mstore(typingctx, arr, row, val, m):
+        """Row ``row`` of a lane array := val, in the lanes of mask m only (a true masked
+        store: the other lanes' memory is not touched)."""
+        if not (is_lane_array(arr) and isinstance(row, types.Integer) and is_num(val)
+                and is_maskish(m)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            row_ = context.cast(builder, args[1], sig.args[1], types.int64)
+            ptr = row_pointer(context, builder, sig.args[0], args[0], row_)
+            v = splat(builder, args[2], sig.args[2])
+            mk = msplat(builder, args[3], sig.args[3])
+            fnty = ir.FunctionType(ir.VoidType(), [llv, llv.as_pointer(), ir.IntType(32), llm])
+            fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                                f"llvm.masked.store.v{W}f64.p0")
+            builder.call(fn, [v, ptr, ir.Constant(ir.IntType(32), 8), mk])
+            return context.get_dummy_value()
+        return types.none(arr, row, val, m), codegen
+    ops["mstore"] = mstore
+
+    # libmvec's vector math, or lane by lane through numba's scalar math where absent
+    isa = _isa(W)
+
+    def vector_math(name, nargs):
+        sym = _variant(isa, W, name)
+
+        def codegen(context, builder, sig, llargs):
+            xs = [splat(builder, v, t) for v, t in zip(llargs, sig.args, strict=True)]
+            fnty = ir.FunctionType(llv, [llv] * nargs)
+            fn = cgutils.get_or_insert_function(builder.module, fnty, sym)
+            return builder.call(fn, xs)
+
+        if nargs == 1:
+            @intrinsic
+            def op(typingctx, a):
+                return (vty(a), codegen) if is_num(a) else None
+        else:
+            @intrinsic
+            def op(typingctx, a, b):
+                return (vty(a, b), codegen) if is_num(a) and is_num(b) else None
+        return op
+
+    for name, nargs in MATH_FUNCTIONS.items():
+        if name in have:
+            ops[name] = vector_math(name, nargs)
+    ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
+    ops.update(_composite(W, ops))
+    return ops
+
+
+def _scalar_math(W: int, ops: dict, names: list) -> dict:
+    """Lane-by-lane versions of the math functions libmvec lacks."""
+    out = {}
+    V_lane, V_insert, V_bc = ops["lane"], ops["insert"], ops["bc"]
+    for name in names:
+        f = getattr(math, name)
+        if MATH_FUNCTIONS[name] == 1:
+            def make1(f=f):
+                @numba.njit(_nrt=False)
+                def op(a):
+                    v = V_bc(a)
+                    r = V_bc(0.0)
+                    for i in range(W):
+                        r = V_insert(r, i, f(V_lane(v, i)))
+                    return r
+                return op
+            out[name] = make1()
+        else:
+            def make2(f=f):
+                @numba.njit(_nrt=False)
+                def op(a, b):
+                    va = V_bc(a)
+                    vb = V_bc(b)
+                    r = V_bc(0.0)
+                    for i in range(W):
+                        r = V_insert(r, i, f(V_lane(va, i), V_lane(vb, i)))
+                    return r
+                return op
+            out[name] = make2()
+    return out
+
+
+def _composite(W: int, ops: dict) -> dict:
+    """Operations written in terms of the intrinsics: any, uniform values, gathers."""
+    V_bits, V_lane, V_insert, V_bc = ops["bits"], ops["lane"], ops["insert"], ops["bc"]
+    V_mbc, V_load, V_eq, V_mand, V_mnot = (ops["mbc"], ops["load"], ops["eq"], ops["mand"],
+                                           ops["mnot"])
+    V_floor, V_sub, V_mul, V_div, V_mstore = (ops["floor"], ops["sub"], ops["mul"],
+                                              ops["div"], ops["mstore"])
+    jit = numba.njit(_nrt=False)
+
+    first = ops["first"]
+
+    @jit
+    def uni(a, m, nu):
+        """The value of a varying number that the code needs uniform (a loop bound, a slice):
+        its value in the first lane of m; nu[0] = 1 when another lane of m differs (the
+        block is then run again on the scalar path)."""
+        v = V_bc(a)
+        x = V_lane(v, first(m))
+        if V_bits(V_mand(m, V_mnot(V_eq(v, x)))) != 0:
+            nu[0] = 1.0
+        return x
+
+    @jit
+    def loadi(arr, idx, m):
+        """arr[idx] for a varying index: one row load when every lane of m has the same
+        index, else a gather (lanes outside m read row 0... of their own column only if
+        in range; they are never used)."""
+        iv = V_bc(idx)
+        i0 = V_lane(iv, first(m))
+        if V_bits(V_mand(m, V_mnot(V_eq(iv, i0)))) == 0:
+            return V_load(arr, int(i0))
+        b = V_bits(V_mbc(m))
+        r = V_bc(0.0)
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                r = V_insert(r, lane_, arr[int(V_lane(iv, lane_)), lane_])
+        return r
+
+    @jit
+    def mstorei(arr, idx, val, m):
+        """arr[idx] := val in the lanes of m, for a varying index."""
+        iv = V_bc(idx)
+        i0 = V_lane(iv, first(m))
+        if V_bits(V_mand(m, V_mnot(V_eq(iv, i0)))) == 0:
+            V_mstore(arr, int(i0), val, m)
+            return
+        v = V_bc(val)
+        b = V_bits(V_mbc(m))
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                arr[int(V_lane(iv, lane_)), lane_] = V_lane(v, lane_)
+
+    @jit
+    def floordiv(a, b):
+        return V_floor(V_div(a, b))
+
+    @jit
+    def mod(a, b):  # Python's float %: the sign of b
+        return V_sub(a, V_mul(V_floor(V_div(a, b)), b))
+
+    return {"uni": uni, "loadi": loadi, "mstorei": mstorei, "floordiv": floordiv, "mod": mod}
+
+
+# --- the machine's limit ------------------------------------------------------------------------
+_PEAK_CODE = '''
+@numba.njit(parallel=True, fastmath={{"contract", "reassoc", "nsz", "arcp"}}, _nrt=False)
+def fma_peak(n, out):
+    for c in numba.prange(out.shape[0]):
+        m = V_bc(0.9999999 + 1e-12 * c)
+        b = V_bc(1e-9)
+{init}
+        for _ in range(n):
+{body}
+        out[c] = V_lane({total}, 0)
+'''
+
+
+def fp64_peak(threads: int | None = None, seconds: float = 0.5) -> dict:
+    """Measured FP64 peak of this machine's cores: independent chains of vector fused
+    multiply-adds (16 in flight per thread, to cover the FMA latency on every port), on as
+    many threads as numba uses. Returns flops per second in all and per thread, the width
+    and the thread count."""
+    import time
+
+    import numpy as np
+
+    support = lane_support()
+    W = support.width if support.available else 0
+    if not W:
+        return {"flops_per_s": float("nan"), "per_thread": float("nan"), "width": 1,
+                "threads": 0, "note": support.reason}
+    threads = threads or numba.get_num_threads()
+    chains = 16
+    g = {f"V_{k}": v for k, v in lane_ops(W).items()}
+    g["numba"] = numba
+    src = _PEAK_CODE.format(
+        init="\n".join(f"        a{i} = V_bc(1.0 + 1e-3 * {i})" for i in range(chains)),
+        body="\n".join(f"            a{i} = V_add(V_mul(a{i}, m), b)" for i in range(chains)),
+        total=_sum_code(chains))
+    exec(compile(src, "<fp64 peak>", "exec"), g)
+    out = np.zeros(threads)
+    g["fma_peak"](10, out)  # compile
+    n = 1000
+    while True:
+        t0 = time.perf_counter()
+        g["fma_peak"](n, out)
+        wall = time.perf_counter() - t0
+        if wall > seconds or n > 1 << 34:
+            break
+        n *= 4
+    flops = 2.0 * W * chains * n * threads / wall
+    return {"flops_per_s": flops, "per_thread": flops / threads, "width": W,
+            "threads": threads, "note": f"{chains} chains of {W}-wide FMA per thread"}
+
+
+def _sum_code(k: int) -> str:
+    out = "a0"
+    for i in range(1, k):
+        out = f"V_add({out}, a{i})"
+    return out

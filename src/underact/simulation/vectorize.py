@@ -1,0 +1,981 @@
+"""The vectorizer: a part's scalar hook, rewritten to run W runs at once in SIMD lanes.
+
+A part is written once, as scalar numba code for one run (:mod:`underact.parts`). For the
+lane path the kernel factory hands each hook to :func:`LaneModule.function`, which reads the
+hook's Python source and writes a *lane version* of it (SPMD on SIMD, as ISPC does):
+
+* every value is **uniform** (the same in every run of the block: loop counters, offsets,
+  ``t``, literals) or **varying** (one per run: a ``LaneVec`` or ``LaneMask`` of
+  :mod:`underact.simulation.lanes`); a kind inference over the whole function decides which;
+* arrays become lane arrays, ``(entries, W)``, and ``x[i]`` one vector load of row i;
+* a branch on a varying condition runs both sides under masks (skipping a side no lane
+  takes), assignments inside become selects and stores become masked stores; a ``return``
+  inside one saves its value for those lanes and retires them;
+* a loop bound must be uniform: a varying one (``range(int(p[k]))``) takes the value of the
+  first lane and flags the block when another lane differs (the block then runs again on the
+  scalar path, so the result is always right);
+* math calls become libmvec vector calls; calls to other hooks become calls to their lane
+  versions, specialised on which arguments are varying.
+
+What the vectorizer cannot rewrite (integer bit operations, ``while`` on a varying
+condition, ...) is not an error: that call runs lane by lane, calling the scalar hook on
+each run's column, inside the vector code. :attr:`LaneModule.fallbacks` lists them.
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import math
+import textwrap
+from dataclasses import dataclass, field
+
+from .lanes import MATH_FUNCTIONS, lane_ops
+
+__all__ = ["LaneModule", "Unsupported"]
+
+
+class Unsupported(Exception):
+    """A construct the vectorizer does not rewrite (the call then runs lane by lane)."""
+
+
+# kinds: "ui" uniform int, "u" uniform number, "b" uniform bool, "i" varying int (in a float
+# vector), "v" varying float, "m" varying mask, "a" lane array, "ua" uniform int array (LAY),
+# "shape" an array's shape, "none", ("t", kinds...) a tuple
+UNIFORM = {"ui", "u", "b"}
+VARYING = {"i", "v", "m"}
+
+_BIN = {ast.Add: ("+", "add"), ast.Sub: ("-", "sub"), ast.Mult: ("*", "mul"),
+        ast.Div: ("/", "div"), ast.Pow: ("**", "pow"), ast.FloorDiv: ("//", "floordiv"),
+        ast.Mod: ("%", "mod")}
+_CMP = {ast.Lt: ("<", "lt"), ast.LtE: ("<=", "le"), ast.Gt: (">", "gt"), ast.GtE: (">=", "ge"),
+        ast.Eq: ("==", "eq"), ast.NotEq: ("!=", "ne")}
+_UNARY_MATH = {"sqrt": "sqrt", "fabs": "abs", "floor": "floor", "ceil": "ceil",
+               "trunc": "trunc", "isfinite": "isfinite"}
+
+
+def join(a, b):
+    """The kind of a variable assigned values of kinds a and b."""
+    if a is None:
+        return b
+    if b is None or a == b:
+        return a
+    if isinstance(a, tuple) or isinstance(b, tuple):
+        if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
+            return ("t",) + tuple(join(x, y) for x, y in zip(a[1:], b[1:], strict=True))
+        raise Unsupported(f"a variable holds both {a} and {b}")
+    pair = {a, b}
+    if pair <= {"ui", "u"}:
+        return "u"
+    if pair <= {"ui", "i"}:
+        return "i"
+    if pair <= {"ui", "u", "i", "v"}:
+        return "v"
+    if pair <= {"b", "m"}:
+        return "m"
+    raise Unsupported(f"a variable holds both {a} and {b}")
+
+
+def varying(k):
+    """The kind of a value of kind k once it differs between lanes."""
+    return {"ui": "i", "u": "v", "b": "m"}.get(k, k) if not isinstance(k, tuple) else \
+        ("t",) + tuple(varying(x) for x in k[1:])
+
+
+def is_varying(k) -> bool:
+    if isinstance(k, tuple):
+        return any(is_varying(x) for x in k[1:])
+    return k in VARYING
+
+
+def _is_int_const(node) -> bool:
+    return isinstance(node, ast.Constant) and type(node.value) is int
+
+
+class _Shared:
+    """Every lane function generated in this process for one width, compiled once and
+    shared by every kernel that calls it (a hook's lane version does not depend on the
+    combination it sits in)."""
+
+    def __init__(self, width: int):
+        self.ns = {f"V_{k}": v for k, v in lane_ops(width).items()}
+        self.ns.update({"math": math, "W": width})
+        import numba
+
+        self.ns["numba"] = numba
+        # (id(py), kinds) -> (name, ret, py): py is kept so that its id is never reused
+        self.functions: dict = {}
+        self.info: dict = {}  # name -> (source, fallbacks, vectorized, callees)
+
+
+_SHARED: dict[int, _Shared] = {}
+
+
+def _shared(width: int) -> _Shared:
+    if width not in _SHARED:
+        _SHARED[width] = _Shared(width)
+    return _SHARED[width]
+
+
+def _digest(*parts) -> str:
+    import hashlib
+
+    return hashlib.sha256("\x00".join(map(str, parts)).encode()).hexdigest()[:12]
+
+
+@dataclass
+class LaneModule:
+    """The lane versions of the hooks one kernel uses: their names, source and globals.
+
+    The functions themselves live in a namespace shared by every kernel of this width in the
+    process; a function's name is a digest of its generated source, so the same hook gives
+    the same name (and the same kernel file) in every process."""
+
+    width: int
+    used: list = field(default_factory=list)  # names of the functions this kernel calls
+    fallbacks: list = field(default_factory=list)  # "name: reason" of calls run lane by lane
+    vectorized: list = field(default_factory=list)  # the hooks rewritten
+    inline: bool = False  # numba-inline the lane versions into their callers (slow compile)
+
+    def __post_init__(self):
+        self.shared = _shared(self.width)
+
+    @property
+    def globals(self) -> dict:
+        """The namespace of the lane functions (shared by every kernel of this width)."""
+        return self.shared.ns
+
+    def _use(self, name: str):
+        if name in self.used:
+            return
+        src, fallbacks, vectorized, callees = self.shared.info[name]
+        for c in callees:
+            self._use(c)
+        self.used.append(name)
+        for f in fallbacks:
+            if f not in self.fallbacks:
+                self.fallbacks.append(f)
+        if vectorized and vectorized not in self.vectorized:  # a hook (not the loop's own)
+            self.vectorized.append(vectorized)
+
+    def function(self, func, kinds: tuple, *, source: str | None = None,
+                 globals_: dict | None = None, name: str | None = None):
+        """The lane version of ``func`` (a numba dispatcher or Python function) for argument
+        kinds ``kinds``: (its name, its return kind). Raises Unsupported."""
+        py = getattr(func, "py_func", func)
+        key = (id(py), tuple(kinds))
+        sh = self.shared
+        if key in sh.functions:
+            lname, ret, _ = sh.functions[key]
+            if ret is None:
+                raise Unsupported(f"{py.__qualname__}: recursion")
+            self._use(lname)
+            return lname, ret
+        if source is None:
+            try:
+                source = textwrap.dedent(inspect.getsource(py))
+            except (OSError, TypeError) as exc:
+                raise Unsupported(f"no source for {py.__qualname__}") from exc
+        g = dict(py.__globals__) if globals_ is None else globals_
+        if py.__closure__:
+            g.update({n: c.cell_contents for n, c in
+                      zip(py.__code__.co_freevars, py.__closure__, strict=True)})
+        tree = ast.parse(source)
+        fdef = next((n for n in tree.body if isinstance(n, ast.FunctionDef)), None)
+        if fdef is None:
+            raise Unsupported(f"no function definition in the source of {py.__qualname__}")
+        base = name or (py.__name__.lstrip("_") or "f")
+        placeholder = f"{base}__LANE"
+        sh.functions[key] = (placeholder, None, py)  # recursion guard
+        n_fb, n_used = len(self.fallbacks), len(self.used)
+        try:
+            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__)
+            low.entry = name is not None
+            src, ret = low.generate()
+        except Exception:
+            del sh.functions[key]
+            raise
+        lname = f"{base}__{_digest(src, kinds, self.width)}"
+        src = src.replace(f"def {placeholder}(", f"def {lname}(")
+        sh.functions[key] = (lname, ret, py)
+        if lname not in sh.info:
+            callees = tuple(self.used[n_used:])
+            own = tuple(self.fallbacks[n_fb:])
+            label = f"{py.__module__}.{py.__qualname__}" if py.__module__ else ""
+            sh.info[lname] = (src, own, label, callees)
+            exec(compile(src, f"<lane version of {py.__qualname__}>", "exec"), sh.ns)
+        self._use(lname)
+        return lname, ret
+
+    def source(self) -> str:
+        """The source of the lane functions this kernel uses, callees first."""
+        return "\n\n".join(self.shared.info[n][0] for n in self.used)
+
+    def inject(self, obj, base: str) -> str:
+        """A global name for a Python object (a scalar hook called lane by lane)."""
+        py = getattr(obj, "py_func", obj)
+        name = f"G_{base}_{_digest(py.__module__, py.__qualname__)}"
+        self.shared.ns.setdefault(name, obj)
+        return name
+
+
+class _Lowering:  # noqa: PLR0904 - one method per construct
+    def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
+                 lname: str, qualname: str):
+        self.mod = mod
+        self.fdef = fdef
+        self.g = g
+        self.lname = lname
+        self.qualname = qualname
+        args = fdef.args
+        if args.vararg or args.kwarg or args.kwonlyargs or args.defaults or args.posonlyargs:
+            raise Unsupported(f"{qualname}: only plain positional arguments")
+        self.params = [a.arg for a in args.args]
+        if len(self.params) != len(kinds):
+            raise Unsupported(f"{qualname}: {len(kinds)} arguments for {len(self.params)}")
+        self.kinds = dict(zip(self.params, kinds, strict=True))
+        self.ret = None
+        self.lines: list[str] = []
+        self.tmp = 0
+        self.needs_uniform: set[str] = set()  # names used in loop bounds and slice bounds
+        self.entry_uniform: list[str] = []  # varying arguments the code needs uniform
+        self.inferring = False
+
+    # --- helpers ------------------------------------------------------------------------------
+    def fresh(self, base="_t"):
+        self.tmp += 1
+        return f"{base}{self.tmp}"
+
+    def emit(self, line: str, ind: int):
+        self.lines.append("    " * ind + line)
+
+    def glob(self, name):
+        if name in self.g:
+            return self.g[name]
+        import builtins
+
+        if hasattr(builtins, name):
+            return getattr(builtins, name)
+        raise Unsupported(f"{self.qualname}: unknown name {name!r}")
+
+    def const_of(self, node):
+        """The value of a global expression (a constant, a layout index), or raise."""
+        if isinstance(node, ast.Name) and node.id not in self.kinds:
+            return self.glob(node.id)
+        if isinstance(node, ast.Attribute):
+            base = self.const_of(node.value)
+            return getattr(base, node.attr)
+        raise Unsupported("not a global")
+
+    # --- kind inference -----------------------------------------------------------------------
+    def infer(self):
+        """Fixed point of variable kinds over the function (flow-insensitive)."""
+        self._find_uniform_needs(self.fdef.body)
+        for name in self.params:
+            if name in self.needs_uniform and self.kinds[name] in ("i", "v"):
+                self.entry_uniform.append(name)
+                self.kinds[name] = "ui" if self.kinds[name] == "i" else "u"
+        self.assigned = {n.id for n in ast.walk(self.fdef) if isinstance(n, ast.Name)
+                         and isinstance(n.ctx, ast.Store)}
+        self.inferring = True
+        for _ in range(20):
+            before = dict(self.kinds), self.ret
+            self._infer_block(self.fdef.body, 0)
+            if (dict(self.kinds), self.ret) == before:
+                break
+        else:
+            raise Unsupported(f"{self.qualname}: kind inference did not settle")
+        self.inferring = False
+
+    def _find_uniform_needs(self, body):
+        for node in ast.walk(ast.Module(body=body, type_ignores=[])):
+            if isinstance(node, ast.For) and isinstance(node.iter, ast.Call):
+                for a in node.iter.args:
+                    for n in ast.walk(a):
+                        if isinstance(n, ast.Name):
+                            self.needs_uniform.add(n.id)
+            if isinstance(node, ast.Slice):
+                for part in (node.lower, node.upper):
+                    for n in ast.walk(part) if part is not None else ():
+                        if isinstance(n, ast.Name):
+                            self.needs_uniform.add(n.id)
+
+    def assign_kind(self, name, k, depth):
+        if name in self.params and self.kinds[name] == "a":
+            if k != "a":
+                raise Unsupported(f"{self.qualname}: array argument {name} rebound")
+            return
+        if name in self.needs_uniform and k in ("i", "v"):
+            if depth > 0:
+                raise Unsupported(f"{self.qualname}: bound {name} assigned under a varying "
+                                  f"branch")
+            k = "ui" if k == "i" else "u"
+        elif depth > 0 and not isinstance(k, tuple) and k in UNIFORM:
+            k = varying(k)
+        if depth > 0 and k == "a":
+            raise Unsupported(f"{self.qualname}: an array view chosen under a varying branch")
+        self.kinds[name] = join(self.kinds.get(name), k)
+
+    def _infer_block(self, body, depth):
+        for st in body:
+            self._infer_stmt(st, depth)
+
+    def _infer_stmt(self, st, depth):  # noqa: C901
+        if isinstance(st, ast.Assign):
+            if len(st.targets) != 1:
+                raise Unsupported(f"{self.qualname}: chained assignment")
+            t = st.targets[0]
+            k = self.kind(st.value)
+            if isinstance(t, ast.Name):
+                self.assign_kind(t.id, k, depth)
+            elif isinstance(t, ast.Tuple):
+                if not (isinstance(k, tuple) and len(k) == len(t.elts) + 1):
+                    raise Unsupported(f"{self.qualname}: tuple unpacking of {k}")
+                for e, ek in zip(t.elts, k[1:], strict=True):
+                    if not isinstance(e, ast.Name):
+                        raise Unsupported(f"{self.qualname}: unpacking into {ast.dump(e)}")
+                    self.assign_kind(e.id, ek, depth)
+            elif not isinstance(t, ast.Subscript):
+                raise Unsupported(f"{self.qualname}: assignment to {type(t).__name__}")
+        elif isinstance(st, ast.AugAssign):
+            if isinstance(st.target, ast.Name):
+                k = self.kind(ast.BinOp(left=ast.Name(st.target.id, ast.Load()), op=st.op,
+                                        right=st.value))
+                self.assign_kind(st.target.id, k, depth)
+        elif isinstance(st, ast.If):
+            k = self.kind(st.test)
+            d = depth + (1 if is_varying(k) else 0)
+            self._infer_block(st.body, d)
+            self._infer_block(st.orelse, d)
+        elif isinstance(st, ast.For):
+            self._check_range(st)
+            self.kinds[st.target.id] = "ui"
+            self._infer_block(st.body, depth)
+        elif isinstance(st, ast.While):
+            if is_varying(self.kind(st.test)):
+                raise Unsupported(f"{self.qualname}: while on a varying condition")
+            self._infer_block(st.body, depth)
+        elif isinstance(st, ast.Return):
+            k = "none" if st.value is None else self.kind(st.value)
+            if depth > 0:
+                k = varying(k)
+            if k == "a":
+                raise Unsupported(f"{self.qualname}: returns an array")
+            self.ret = join(self.ret, k)
+        elif isinstance(st, (ast.Expr, ast.Pass, ast.Break, ast.Continue)):
+            if isinstance(st, ast.Expr) and not (isinstance(st.value, ast.Constant)
+                                                 and isinstance(st.value.value, str)):
+                self.kind(st.value)
+            if isinstance(st, (ast.Break, ast.Continue)) and depth > 0:
+                raise Unsupported(f"{self.qualname}: break/continue under a varying branch")
+        else:
+            raise Unsupported(f"{self.qualname}: {type(st).__name__} statement")
+
+    def _check_range(self, st):
+        it = st.iter
+        if not (isinstance(st.target, ast.Name) and isinstance(it, ast.Call)
+                and isinstance(it.func, ast.Name) and it.func.id == "range" and not st.orelse
+                and it.func.id not in self.kinds and 1 <= len(it.args) <= 3):
+            raise Unsupported(f"{self.qualname}: a for loop other than over range()")
+
+    def kind(self, node):  # noqa: C901, PLR0911, PLR0912
+        """The kind of an expression (no code)."""
+        if isinstance(node, ast.Constant):
+            v = node.value
+            if isinstance(v, bool):
+                return "b"
+            if isinstance(v, int):
+                return "ui"
+            if isinstance(v, float):
+                return "u"
+            if v is None:
+                return "none"
+            raise Unsupported(f"{self.qualname}: constant {v!r}")
+        if isinstance(node, ast.Name):
+            if node.id in self.kinds:
+                return self.kinds[node.id]
+            if self.inferring and node.id in self.assigned:
+                return "ui"  # not assigned yet in this pass
+            return self._global_kind(self.glob(node.id))
+        if isinstance(node, ast.Attribute):
+            if isinstance(node.value, ast.Name) and node.value.id in self.kinds:
+                if self.kinds[node.value.id] == "a" and node.attr == "shape":
+                    return "shape"
+                raise Unsupported(f"{self.qualname}: attribute {node.attr} of a local")
+            return self._global_kind(self.const_of(node))
+        if isinstance(node, ast.Subscript):
+            vk = self.kind(node.value)
+            if isinstance(node.slice, ast.Slice):
+                if vk != "a" or node.slice.step is not None:
+                    raise Unsupported(f"{self.qualname}: slice of {vk}")
+                return "a"
+            ik = self.kind(node.slice)
+            if vk == "a":
+                if ik not in UNIFORM | VARYING:
+                    raise Unsupported(f"{self.qualname}: index of kind {ik}")
+                return "v"
+            if vk in ("shape", "ua"):
+                if ik not in UNIFORM:
+                    raise Unsupported(f"{self.qualname}: varying index into {vk}")
+                return "ui"
+            if isinstance(vk, tuple) and _is_int_const(node.slice):
+                return vk[1 + node.slice.value]
+            raise Unsupported(f"{self.qualname}: subscript of {vk}")
+        if isinstance(node, ast.BinOp):
+            op = type(node.op)
+            if op not in _BIN:
+                raise Unsupported(f"{self.qualname}: operator {op.__name__}")
+            a, b = self.kind(node.left), self.kind(node.right)
+            for k in (a, b):
+                if k not in UNIFORM | {"i", "v"}:
+                    raise Unsupported(f"{self.qualname}: arithmetic on {k}")
+            if a in UNIFORM and b in UNIFORM:
+                return "ui" if a == b == "ui" and op not in (ast.Div, ast.Pow) else "u"
+            ints = {a, b} <= {"ui", "i"} and op in (ast.Add, ast.Sub, ast.Mult, ast.FloorDiv,
+                                                      ast.Mod)
+            return "i" if ints else "v"
+        if isinstance(node, ast.UnaryOp):
+            k = self.kind(node.operand)
+            if isinstance(node.op, ast.Not):
+                return "b" if k in UNIFORM else "m"
+            if isinstance(node.op, (ast.USub, ast.UAdd)):
+                if k not in UNIFORM | {"i", "v"}:
+                    raise Unsupported(f"{self.qualname}: unary minus of {k}")
+                return k
+            raise Unsupported(f"{self.qualname}: unary {type(node.op).__name__}")
+        if isinstance(node, ast.Compare):
+            ks = [self.kind(node.left)] + [self.kind(c) for c in node.comparators]
+            for op in node.ops:
+                if type(op) not in _CMP:
+                    raise Unsupported(f"{self.qualname}: comparison {type(op).__name__}")
+            for k in ks:
+                if k not in UNIFORM | {"i", "v"}:
+                    raise Unsupported(f"{self.qualname}: comparison of {k}")
+            return "b" if all(k in UNIFORM for k in ks) else "m"
+        if isinstance(node, ast.BoolOp):
+            ks = [self.kind(v) for v in node.values]
+            return "b" if all(k in UNIFORM for k in ks) else "m"
+        if isinstance(node, ast.IfExp):
+            c = self.kind(node.test)
+            k = join(self.kind(node.body), self.kind(node.orelse))
+            return varying(k) if is_varying(c) else k
+        if isinstance(node, ast.Tuple):
+            return ("t",) + tuple(self.kind(e) for e in node.elts)
+        if isinstance(node, ast.Call):
+            return self._call_kind(node)
+        raise Unsupported(f"{self.qualname}: expression {type(node).__name__}")
+
+    def _global_kind(self, v):
+        if isinstance(v, bool):
+            return "b"
+        if isinstance(v, int):
+            return "ui"
+        if isinstance(v, float):
+            return "u"
+        raise Unsupported(f"{self.qualname}: global value of type {type(v).__name__}")
+
+    def _callee(self, node):
+        """What a call calls: ("math", name) | ("builtin", name) | ("hook", dispatcher)."""
+        f = node.func
+        if node.keywords:
+            raise Unsupported(f"{self.qualname}: keyword arguments")
+        if isinstance(f, ast.Attribute):
+            base = self.const_of(f.value)
+            if base is math or getattr(base, "__name__", "") == "numpy":
+                return ("math", f.attr)
+            raise Unsupported(f"{self.qualname}: call of an attribute {f.attr}")
+        if isinstance(f, ast.Name) and f.id not in self.kinds:
+            obj = self.glob(f.id)
+            if f.id in ("abs", "min", "max", "float", "int", "bool") and obj is getattr(
+                    __import__("builtins"), f.id):
+                return ("builtin", f.id)
+            py = getattr(obj, "py_func", None)
+            if py is not None:
+                if py.__name__ == "_is_finite" and py.__module__ == "underact.parts":
+                    return ("math", "isfinite")
+                return ("hook", obj)
+        raise Unsupported(f"{self.qualname}: call of {ast.dump(f)}")
+
+    def _call_kind(self, node):  # noqa: PLR0911
+        what, obj = self._callee(node)
+        ks = [self.kind(a) for a in node.args]
+        if what == "math":
+            name = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
+                    "arctan2": "atan2", "power": "pow", "absolute": "abs"}.get(obj, obj)
+            if name == "isfinite":
+                return "b" if all(k in UNIFORM for k in ks) else "m"
+            if name not in MATH_FUNCTIONS and name not in _UNARY_MATH and name != "abs":
+                raise Unsupported(f"{self.qualname}: math.{obj}")
+            return "u" if all(k in UNIFORM for k in ks) else "v"
+        if what == "builtin":
+            if obj == "int":
+                return "ui" if ks[0] in UNIFORM else "i"
+            if obj == "bool":
+                return "b" if ks[0] in UNIFORM else "m"
+            if obj == "float":
+                return "u" if ks[0] in UNIFORM else "v"
+            if obj == "abs":
+                return ks[0] if ks[0] in ("ui", "i") else ("u" if ks[0] in UNIFORM else "v")
+            k = ks[0]
+            for x in ks[1:]:
+                k = join(k, x)
+            return k
+        return self._hook_ret(obj, ks)
+
+    def _hook_ret(self, disp, ks):
+        if all(k in UNIFORM for k in ks):
+            raise Unsupported(f"{self.qualname}: a hook called with uniform arguments only")
+        try:
+            _, ret = self.mod.function(disp, tuple(ks))
+        except Unsupported:
+            ret = _scalar_return_kind(disp)
+        if ret is None:
+            raise Unsupported(f"{self.qualname}: recursion")
+        return ret
+
+    # --- code generation ----------------------------------------------------------------------
+    def generate(self):
+        self.infer()
+        sig = [f"{p}__in" if p in self.entry_uniform else p for p in self.params]
+        head = f"def {self.lname}({', '.join(sig + ['_m', '_nu'])}):"
+        inline = ", inline='always'" if self.mod.inline and not self.entry else ""
+        self.lines = [f"@numba.njit(fastmath={{'contract', 'reassoc', 'nsz', 'arcp'}}, "
+                      f"_nrt=False{inline})", head,
+                      f"    # lane version of {self.qualname} (generated)"]
+        for name, k in sorted(self.kinds.items()):
+            if name in self.params:
+                continue
+            if k in ("v", "i"):
+                self.emit(f"{name} = V_bc(0.0)", 1)
+            elif k == "m":
+                self.emit(f"{name} = V_mbc(False)", 1)
+        for name in self.entry_uniform:  # a varying argument used as a loop or slice bound
+            conv = "int(V_uni" if self.kinds[name] == "ui" else "(V_uni"
+            self.emit(f"{name} = {conv}({name}__in, _m, _nu))", 1)
+        self.masked_returns = self._has_inner_return(self.fdef.body)
+        rk = self.ret
+        if self.masked_returns and rk not in (None, "none"):
+            for i, k in enumerate(_flat(rk)):
+                self.emit(f"_ret{i} = {'V_mbc(False)' if k in ('m', 'b') else 'V_bc(0.0)'}", 1)
+        self.emit("_act = _m", 1)
+        self.block(self.fdef.body, 1, "_act", 0)
+        if rk not in (None, "none"):
+            if self.masked_returns:
+                self.emit(f"return {self._ret_tuple()}", 1)
+        self.ret = rk if rk is not None else "none"
+        return "\n".join(self.lines), self.ret
+
+    def _ret_tuple(self):
+        ks = _flat(self.ret)
+        names = [f"_ret{i}" for i in range(len(ks))]
+        return names[0] if not isinstance(self.ret, tuple) else "(" + ", ".join(names) + ",)"
+
+    def _has_inner_return(self, body):
+        """True if a return is anywhere but as the last top-level statement."""
+        for i, st in enumerate(body):
+            last = i == len(body) - 1
+            for n in ast.walk(st):
+                if isinstance(n, ast.Return) and not (last and n is st):
+                    return True
+        return False
+
+    def block(self, body, ind, cm, depth):
+        """Statements under mask variable cm; returns the mask after them."""
+        start = len(self.lines)
+        for st in body:
+            if isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant):
+                continue  # a docstring
+            cm = self.stmt(st, ind, cm, depth)
+        if len(self.lines) == start:
+            self.emit("pass", ind)
+        return cm
+
+    def refresh(self, cm, ind):
+        """The mask cm without the lanes that have returned."""
+        if not self.masked_returns or cm == "_act":
+            return cm
+        name = self.fresh("_mk")
+        self.emit(f"{name} = V_mand({cm}, _act)", ind)
+        return name
+
+    def stmt(self, st, ind, cm, depth):  # noqa: C901, PLR0912
+        if isinstance(st, ast.Assign):
+            t = st.targets[0]
+            if isinstance(t, ast.Subscript):
+                self.store(t, st.value, ind, cm)
+                return cm
+            code, k = self.expr(st.value, ind, cm)
+            if isinstance(t, ast.Name):
+                self.assign(t.id, code, k, ind, cm, depth)
+            else:  # a tuple
+                tmp = self.fresh()
+                self.emit(f"{tmp} = {code}", ind)
+                for i, e in enumerate(t.elts):
+                    self.assign(e.id, f"{tmp}[{i}]", k[1 + i], ind, cm, depth)
+            return cm
+        if isinstance(st, ast.AugAssign):
+            binop = ast.BinOp(left=_load(st.target), op=st.op, right=st.value)
+            if isinstance(st.target, ast.Name):
+                code, k = self.expr(binop, ind, cm)
+                self.assign(st.target.id, code, k, ind, cm, depth)
+            else:
+                self.store(st.target, binop, ind, cm)
+            return cm
+        if isinstance(st, ast.Expr):
+            code, _ = self.expr(st.value, ind, cm)
+            self.emit(code, ind)
+            return cm
+        if isinstance(st, ast.Pass):
+            return cm
+        if isinstance(st, (ast.Break, ast.Continue)):
+            self.emit("break" if isinstance(st, ast.Break) else "continue", ind)
+            return cm
+        if isinstance(st, ast.If):
+            code, k = self.expr(st.test, ind, cm)
+            if not is_varying(k):
+                self.emit(f"if {code}:", ind)
+                self.block(st.body, ind + 1, cm, depth)
+                if st.orelse:
+                    self.emit("else:", ind)
+                    self.block(st.orelse, ind + 1, cm, depth)
+            else:
+                c = self.fresh("_c")
+                self.emit(f"{c} = {self.as_mask(code, k)}", ind)
+                mt = self.fresh("_mk")
+                self.emit(f"{mt} = V_mand({cm}, {c})", ind)
+                self.emit(f"if V_any({mt}):", ind)
+                self.block(st.body, ind + 1, mt, depth + 1)
+                if st.orelse:
+                    me = self.fresh("_mk")
+                    self.emit(f"{me} = V_mandnot({cm}, {c})", ind)
+                    self.emit(f"if V_any({me}):", ind)
+                    self.block(st.orelse, ind + 1, me, depth + 1)
+            if any(isinstance(n, ast.Return) for n in ast.walk(st)):
+                cm = self.refresh(cm, ind)
+            return cm
+        if isinstance(st, ast.For):
+            args = [self.uniform(a, ind, cm) for a in st.iter.args]
+            self.emit(f"for {st.target.id} in range({', '.join(args)}):", ind)
+            has_ret = any(isinstance(n, ast.Return) for n in ast.walk(st))
+            inner = cm
+            if has_ret and self.masked_returns:
+                inner = self.fresh("_mk")
+                self.emit(f"{inner} = V_mand({cm}, _act)", ind + 1)
+            self.block(st.body, ind + 1, inner, depth)
+            if has_ret:
+                cm = self.refresh(cm, ind)
+            return cm
+        if isinstance(st, ast.While):
+            code, _ = self.expr(st.test, ind, cm)
+            self.emit(f"while {code}:", ind)
+            self.block(st.body, ind + 1, cm, depth)
+            return cm
+        if isinstance(st, ast.Return):
+            self.ret_stmt(st, ind, cm, depth)
+            return cm
+        raise Unsupported(f"{self.qualname}: {type(st).__name__}")
+
+    def ret_stmt(self, st, ind, cm, depth):
+        rk = self.ret
+        if rk in (None, "none"):
+            if depth == 0:
+                self.emit("return", ind)
+            elif self.masked_returns:
+                self.emit(f"_act = V_mandnot(_act, {cm})", ind)
+            return
+        code, k = self.expr(st.value, ind, cm)
+        if not self.masked_returns:
+            self.emit(f"return {self.coerce(code, k, rk, ind)}", ind)
+            return
+        vals = [code] if not isinstance(rk, tuple) else None
+        if vals is None:
+            tmp = self.fresh()
+            self.emit(f"{tmp} = {code}", ind)
+            vals = [f"{tmp}[{i}]" for i in range(len(rk) - 1)]
+        ks = _flat(k)
+        for i, (v, vk, rki) in enumerate(zip(vals, ks, _flat(rk), strict=True)):
+            v = self.coerce(v, vk, rki, ind)
+            sel = "V_mselect" if rki == "m" else "V_select"
+            if rki in VARYING:
+                self.emit(f"_ret{i} = {sel}({cm}, {v}, _ret{i})", ind)
+            else:
+                self.emit(f"_ret{i} = {v}", ind)
+        if depth == 0:
+            self.emit(f"return {self._ret_tuple()}", ind)
+        else:
+            self.emit(f"_act = V_mandnot(_act, {cm})", ind)
+
+    def coerce(self, code, have, want, ind, cm="_act"):
+        """code of kind ``have`` as a value of kind ``want``."""
+        if have == want or want == "a":
+            return code
+        if want in UNIFORM:
+            if have in ("i", "v"):  # a bound: the first lane's value, checked
+                return f"{'int' if want == 'ui' else 'float'}(V_uni({code}, {cm}, _nu))"
+            return code
+        if want in ("v", "i"):
+            if have == "m":
+                return f"V_tofloat({code})"
+            return code if have in ("v", "i") else f"V_bc({code})"
+        if want == "m":
+            if have in ("v", "i"):
+                return f"V_tomask({code})"
+            return code if have == "m" else f"V_mbc({code})"
+        if isinstance(want, tuple):
+            tmp = self.fresh()
+            self.emit(f"{tmp} = {code}", ind)
+            parts = [self.coerce(f"{tmp}[{i}]", h, w, ind)
+                     for i, (h, w) in enumerate(zip(have[1:], want[1:], strict=True))]
+            return "(" + ", ".join(parts) + ",)"
+        raise Unsupported(f"{self.qualname}: {have} as {want}")
+
+    def assign(self, name, code, k, ind, cm, depth):
+        want = self.kinds[name]
+        code = self.coerce(code, k, want, ind, cm)
+        if depth > 0 and want in VARYING:
+            sel = "V_mselect" if want == "m" else "V_select"
+            self.emit(f"{name} = {sel}({cm}, {code}, {name})", ind)
+        else:
+            self.emit(f"{name} = {code}", ind)
+
+    def store(self, target, value, ind, cm):
+        arr, ak = self.expr(target.value, ind, cm)
+        if ak != "a" or isinstance(target.slice, ast.Slice):
+            raise Unsupported(f"{self.qualname}: store into {ak}")
+        idx, ik = self.expr(target.slice, ind, cm)
+        val, vk = self.expr(value, ind, cm)
+        if vk not in UNIFORM | {"i", "v"}:
+            val = self.coerce(val, vk, "v", ind)
+        if ik in UNIFORM:
+            self.emit(f"V_mstore({arr}, {idx}, {val}, {cm})", ind)
+        else:
+            self.emit(f"V_mstorei({arr}, {idx}, {val}, {cm})", ind)
+
+    def as_mask(self, code, k):
+        if k == "m":
+            return code
+        if k in ("v", "i"):
+            return f"V_tomask({code})"
+        return f"V_mbc({code})"
+
+    def uniform(self, node, ind, cm):
+        """Code of a value the code needs uniform (a loop bound, a slice bound)."""
+        code, k = self.expr(node, ind, cm)
+        if k in UNIFORM:
+            return code
+        if k in ("i", "v"):
+            return f"int(V_uni({code}, {cm}, _nu))"
+        raise Unsupported(f"{self.qualname}: bound of kind {k}")
+
+    def expr(self, node, ind, cm):  # noqa: C901, PLR0911, PLR0912
+        """(code, kind) of an expression; may emit statements before it."""
+        k = self.kind(node)
+        if isinstance(node, ast.Constant):
+            return repr(node.value), k
+        if isinstance(node, ast.Name):
+            if node.id in self.kinds:
+                return node.id, k
+            return _literal(self.glob(node.id)), k
+        if isinstance(node, ast.Attribute):
+            if k == "shape":
+                return f"{node.value.id}.shape", k
+            return _literal(self.const_of(node)), k
+        if isinstance(node, ast.Subscript):
+            base, bk = self.expr(node.value, ind, cm)
+            if isinstance(node.slice, ast.Slice):
+                lo = "" if node.slice.lower is None else self.uniform(node.slice.lower, ind, cm)
+                hi = "" if node.slice.upper is None else self.uniform(node.slice.upper, ind, cm)
+                return f"{base}[{lo}:{hi}]", "a"
+            idx, ik = self.expr(node.slice, ind, cm)
+            if bk == "a":
+                if ik in UNIFORM:
+                    return f"V_load({base}, {idx})", "v"
+                return f"V_loadi({base}, {idx}, {cm})", "v"
+            return f"{base}[{idx}]", k
+        if isinstance(node, ast.BinOp):
+            a, ak = self.expr(node.left, ind, cm)
+            b, bk = self.expr(node.right, ind, cm)
+            sym, name = _BIN[type(node.op)]
+            if ak in UNIFORM and bk in UNIFORM:
+                return f"({a} {sym} {b})", k
+            if name == "pow" and isinstance(node.right, ast.Constant) and \
+                    node.right.value in (2, 2.0):
+                return f"V_mul({a}, {a})", k
+            return f"V_{name}({a}, {b})", k
+        if isinstance(node, ast.UnaryOp):
+            a, ak = self.expr(node.operand, ind, cm)
+            if isinstance(node.op, ast.Not):
+                return (f"(not {a})", k) if ak in UNIFORM else (f"V_mnot({self.as_mask(a, ak)})",
+                                                                 k)
+            if isinstance(node.op, ast.UAdd):
+                return a, k
+            return (f"(-{a})", k) if ak in UNIFORM else (f"V_neg({a})", k)
+        if isinstance(node, ast.Compare):
+            codes = [self.expr(node.left, ind, cm)] + [self.expr(c, ind, cm)
+                                                       for c in node.comparators]
+            parts = []
+            for i, op in enumerate(node.ops):
+                (a, ak), (b, bk) = codes[i], codes[i + 1]
+                sym, name = _CMP[type(op)]
+                parts.append(f"({a} {sym} {b})" if ak in UNIFORM and bk in UNIFORM
+                             else f"V_{name}({a}, {b})")
+            if k == "b":
+                return "(" + " and ".join(parts) + ")", k
+            out = parts[0]
+            for p in parts[1:]:
+                out = f"V_mand({out}, {p})"
+            return out, k
+        if isinstance(node, ast.BoolOp):
+            vals = [self.expr(v, ind, cm) for v in node.values]
+            if k == "b":
+                sep = " and " if isinstance(node.op, ast.And) else " or "
+                return "(" + sep.join(c for c, _ in vals) + ")", k
+            fn = "V_mand" if isinstance(node.op, ast.And) else "V_mor"
+            out = self.as_mask(*vals[0])
+            for c, ck in vals[1:]:
+                out = f"{fn}({out}, {self.as_mask(c, ck)})"
+            return out, k
+        if isinstance(node, ast.IfExp):
+            c, ck = self.expr(node.test, ind, cm)
+            a, ak = self.expr(node.body, ind, cm)
+            b, bk = self.expr(node.orelse, ind, cm)
+            if ck in UNIFORM:
+                if is_varying(k):
+                    a, b = self.coerce(a, ak, k, ind), self.coerce(b, bk, k, ind)
+                return f"({a} if {c} else {b})", k
+            sel = "V_mselect" if k == "m" else "V_select"
+            return f"{sel}({self.as_mask(c, ck)}, {a}, {b})", k
+        if isinstance(node, ast.Tuple):
+            codes = [self.expr(e, ind, cm)[0] for e in node.elts]
+            return "(" + ", ".join(codes) + ",)", k
+        if isinstance(node, ast.Call):
+            return self.call(node, k, ind, cm)
+        raise Unsupported(f"{self.qualname}: {type(node).__name__}")
+
+    def call(self, node, k, ind, cm):  # noqa: C901, PLR0911
+        what, obj = self._callee(node)
+        args = [self.expr(a, ind, cm) for a in node.args]
+        if what == "math":
+            name = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
+                    "arctan2": "atan2", "power": "pow", "absolute": "abs"}.get(obj, obj)
+            if k in UNIFORM:
+                if name == "abs":
+                    return f"abs({args[0][0]})", k
+                return f"math.{name}({', '.join(c for c, _ in args)})", k
+            vname = _UNARY_MATH.get(name, name)
+            return f"V_{vname}({', '.join(c for c, _ in args)})", k
+        if what == "builtin":
+            if k in UNIFORM:
+                return f"{obj}({', '.join(c for c, _ in args)})", k
+            if obj == "int":
+                return f"V_trunc({args[0][0]})", k
+            if obj == "float":
+                return args[0][0], k
+            if obj == "bool":
+                return self.as_mask(*args[0]), k
+            if obj == "abs":
+                return f"V_abs({args[0][0]})", k
+            fn = "V_min" if obj == "min" else "V_max"
+            out = args[0][0]
+            for c, _ in args[1:]:
+                out = f"{fn}({out}, {c})"
+            return out, k
+        ks = tuple(ak for _, ak in args)
+        try:
+            lname, _ = self.mod.function(obj, ks)
+        except Unsupported as exc:
+            why = f"{obj.py_func.__module__}.{obj.py_func.__qualname__}: {exc}"
+            if why not in self.mod.fallbacks:
+                self.mod.fallbacks.append(why)
+            return self.per_lane(obj, args, k, ind, cm)
+        return f"{lname}({', '.join(c for c, _ in args)}, {cm}, _nu)", k
+
+    def per_lane(self, disp, args, k, ind, cm):
+        """The scalar hook called on each active lane's column (what was not vectorized)."""
+        g = self.mod.inject(disp, disp.py_func.__name__.lstrip("_") or "f")
+        lane = self.fresh("_l")
+        ks = _flat(k) if k not in ("none", None) else []
+        res = [self.fresh("_r") for _ in ks]
+        for r, rk in zip(res, ks, strict=True):
+            self.emit(f"{r} = {'V_mbc(False)' if rk == 'm' else 'V_bc(0.0)'}", ind)
+        vals = []
+        for code, ak in args:
+            if ak == "a":
+                vals.append(f"{code}[:, {lane}]")
+            elif ak == "i":
+                vals.append(f"int(V_lane({code}, {lane}))")
+            elif ak == "v":
+                vals.append(f"V_lane({code}, {lane})")
+            elif ak == "m":
+                vals.append(f"V_mlane({code}, {lane})")
+            elif ak in UNIFORM:
+                vals.append(code)
+            else:
+                raise Unsupported(f"{self.qualname}: per-lane argument of kind {ak}")
+        self.emit(f"for {lane} in range(W):", ind)
+        self.emit(f"if V_mlane({cm}, {lane}):", ind + 1)
+        call = f"{g}({', '.join(vals)})"
+        if not ks:
+            self.emit(call, ind + 2)
+            return "None", "none"
+        s = self.fresh("_s")
+        self.emit(f"{s} = {call}", ind + 2)
+        for i, (r, rk) in enumerate(zip(res, ks, strict=True)):
+            v = s if not isinstance(k, tuple) else f"{s}[{i}]"
+            if rk == "m":
+                self.emit(f"{r} = V_minsert({r}, {lane}, bool({v}))", ind + 2)
+            else:
+                self.emit(f"{r} = V_insert({r}, {lane}, {v})", ind + 2)
+        if isinstance(k, tuple):
+            return "(" + ", ".join(res) + ",)", k
+        return res[0], k
+
+
+def _flat(k):
+    return list(k[1:]) if isinstance(k, tuple) else [k]
+
+
+def _load(target):
+    t = ast.parse(ast.unparse(target), mode="eval").body
+    return t
+
+
+def _literal(v):
+    if isinstance(v, (bool, int)):
+        return repr(v)
+    if isinstance(v, float):
+        if math.isfinite(v):
+            return repr(v)
+        return f"float({str(v)!r})"
+    raise Unsupported(f"global value {v!r}")
+
+
+def _scalar_return_kind(disp):
+    """The kind of what a scalar hook returns (for the lane-by-lane call): from its
+    return statements."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(disp.py_func)))
+    except (OSError, TypeError):
+        return "v"
+    kinds = set()
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Return) and n.value is not None:
+            v = n.value
+            if isinstance(v, ast.Tuple):
+                kinds.add(("t",) + tuple(_guess(e) for e in v.elts))
+            else:
+                kinds.add(_guess(v))
+    if not kinds:
+        return "none"
+    out = None
+    for k in kinds:
+        out = join(out, k)
+    return out
+
+
+def _guess(node):
+    if isinstance(node, (ast.Compare, ast.BoolOp)) or (
+            isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not)) or (
+            isinstance(node, ast.Constant) and isinstance(node.value, bool)):
+        return "m"
+    return "v"
