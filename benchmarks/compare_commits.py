@@ -48,7 +48,7 @@ if hasattr(design, "a_estimator"):  # the fixed loop: a not adapted (86 states)
 ctrl = ua.FiniteTimeController(design, nom, warn=False)
 plants = ua.random_plants(nom, {runs}, spread=0.2, seed=0)
 x0 = np.tile([-np.pi / 4, 0.0, np.pi / 3, 0.0], ({runs}, 1))
-ua.simulate(plants[:1], ctrl, x0[:1], t_final=1e-4)
+ua.simulate(plants[:8], ctrl, x0[:8], t_final=1e-4)  # compile: the path a batch takes
 t0 = time.perf_counter()
 b = ua.simulate(plants, ctrl, x0, t_final={t_final}, dt=1e-4)
 wall = time.perf_counter() - t0

@@ -148,7 +148,7 @@ def main() -> int:
         META[:] = 0
         t0 = time.perf_counter()
         lk.run_lanes(Xr, Dr, Ar, PL[:1], LAY, 0, steps, 1e-4, 10**9, OT, OX, OU, META, NUa,
-                     W)
+                     W, 0, 1)
         best = min(best, time.perf_counter() - t0)
     rows.append((f"full RK4 step, {XL.shape[1]} states", best / steps * 1e9))
     del args

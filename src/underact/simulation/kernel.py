@@ -114,7 +114,7 @@ _TEMPLATE_HEAD = '''\
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from underact.parts import finite_check
 
@@ -218,15 +218,17 @@ def run_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, out_t, out_X, out
     meta[{N_SAVED}] = n_saved
 
 
-@njit(parallel=True, fastmath=_FM, cache=True)
-def run_batch(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, OUT_U, META):
-    """run_one for every run still running, in parallel over runs (each run's arithmetic is
-    exactly that of a single run, so a batch equals a loop of single runs bit for bit)."""
+@njit(nogil=True, fastmath=_FM, cache=True)
+def run_batch(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, OUT_U, META,
+              b0, b1):
+    """run_one for runs b0 .. b1 - 1 still running, without the GIL: the engine runs several
+    such calls on its threads (run_blocks; no parfor to compile). Each run's arithmetic is
+    exactly that of a single run, so a batch equals a loop of single runs bit for bit."""
     nX = X.shape[1]
-    for b in prange(X.shape[0]):
+    S = np.empty(max(1, LAY[{n_scratch}]))
+    work = np.empty((5, nX))
+    for b in range(b0, b1):
         if META[b, {STATUS}] == 0:
-            S = np.empty(max(1, LAY[{n_scratch}]))
-            work = np.empty((5, nX))
             run_one(X[b], D[b], ACC[b], P[b], LAY, k_start, k_end, dt, save_every, OUT_T[b],
                     OUT_X[b], OUT_U[b], META[b], S, work[0], work[1], work[2], work[3],
                     work[4])
@@ -481,7 +483,7 @@ import math
 
 import numpy as np
 import numba
-from numba import njit, prange
+from numba import njit
 
 _FM = {fastmath}
 
@@ -613,16 +615,17 @@ def lanes_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
             META[b0 + l, {U_PREV}] = V_lane(uprev, l)
 
 
-@njit(parallel=True, fastmath=_FM, cache=True)
+@njit(nogil=True, fastmath=_FM, cache=True)
 def run_lanes(XL, DL, ACCL, PL, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, OUT_U, META,
-              NU, B):
-    """lanes_one for every block of W runs, in parallel over blocks. XL, DL, ACCL, PL:
-    (blocks, entries, W); NU: (blocks, 1), set when a block needs the scalar path."""
+              NU, B, blk0, blk1):
+    """lanes_one for blocks blk0 .. blk1 - 1 of W runs, without the GIL (the engine runs
+    several such calls on its threads: no parfor to compile). XL, DL, ACCL, PL: (blocks,
+    entries, W); NU: (blocks, 1), set when a block needs the scalar path."""
     nX = XL.shape[1]
-    for blk in prange(XL.shape[0]):
+    S = np.empty((max(1, LAY[{n_scratch}]), W))
+    work = np.empty((5, nX, W))
+    for blk in range(blk0, blk1):
         if NU[blk, 0] == 0.0:
-            S = np.empty((max(1, LAY[{n_scratch}]), W))
-            work = np.empty((5, nX, W))
             nb = min(W, B - blk * W)
             lanes_one(XL[blk], DL[blk], ACCL[blk], PL[blk], LAY, k_start, k_end, dt, save_every,
                       OUT_T, OUT_X, OUT_U, META, blk * W, nb, S, work[0], work[1], work[2],
@@ -773,3 +776,20 @@ def build_lane_kernel(spec: KernelSpec, width: int) -> LaneKernel:
                             lane_source=lane_src, globals=dict(mod.globals))
         _BUILT_LANES[key] = kernel
         return kernel
+
+
+def run_blocks(run, args: tuple, n_blk: int) -> None:
+    """``run(*args, first, end)`` over blocks (of lanes) or runs 0 .. n_blk - 1, on numba's
+    number of threads: the compiled function releases the GIL, and the work goes out in
+    chunks of a few, so that a thread whose runs stopped early takes more."""
+    threads = min(numba.get_num_threads(), n_blk)
+    if threads <= 1:
+        run(*args, 0, n_blk)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    step = max(1, n_blk // (4 * threads))
+    chunks = [(b, min(n_blk, b + step)) for b in range(0, n_blk, step)]
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for f in [pool.submit(run, *args, b0, b1) for b0, b1 in chunks]:
+            f.result()

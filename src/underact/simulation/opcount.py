@@ -179,8 +179,7 @@ def python_runner(lk, count: OpCount):
     exec(compile(code, f"<lane kernel {lk.key} as Python>", "exec"), ns)
 
     def run(*args):
-        n_blocks = args[0].shape[0]
-        count.block_steps += n_blocks * (args[6] - args[5])
+        count.block_steps += (args[-1] - args[-2]) * (args[6] - args[5])
         ns["run_lanes"](*args)
     return run
 

@@ -351,12 +351,13 @@ def simulate(
         run_lanes = lk.run_lanes if K.LANE_RUNNER is None else K.LANE_RUNNER(lk)
 
         def step_batch(k0, k1):
-            run_lanes(XL, DL, ACCL, PL, LAY, k0, k1, dt, int(save_every), out_t, out_X,
-                         out_u, META, NU, B)
+            args = (XL, DL, ACCL, PL, LAY, k0, k1, dt, int(save_every), out_t, out_X, out_u,
+                    META, NU, B)
+            K.run_blocks(run_lanes, args, n_blk)
     else:
         def step_batch(k0, k1):
-            kern.run_batch(X, D, ACC, P, LAY, k0, k1, dt, int(save_every), out_t, out_X, out_u,
-                           META)
+            K.run_blocks(kern.run_batch, (X, D, ACC, P, LAY, k0, k1, dt, int(save_every),
+                                          out_t, out_X, out_u, META), B)
 
     chunk = max(1, min(n_steps, int(round(0.5 / dt)))) if progress else n_steps
     bar = None
@@ -387,8 +388,9 @@ def simulate(
             o_t, o_X, o_u = np.zeros_like(out_t[redo]), np.zeros_like(out_X[redo]), \
                 np.zeros_like(out_u[redo])
             meta = np.zeros_like(META[redo])
-            kern.run_batch(sub[0], sub[1], sub[2], np.ascontiguousarray(sub[3]), LAY, 0,
-                           n_steps, dt, int(save_every), o_t, o_X, o_u, meta)
+            K.run_blocks(kern.run_batch, (sub[0], sub[1], sub[2], np.ascontiguousarray(sub[3]),
+                                          LAY, 0, n_steps, dt, int(save_every), o_t, o_X, o_u,
+                                          meta), redo.size)
             X[redo], D[redo], ACC[redo] = sub[0], sub[1], sub[2]
             out_t[redo], out_X[redo], out_u[redo], META[redo] = o_t, o_X, o_u, meta
         lane_info.update({"lane_kernel": lk.key, "lane_kernel_path": str(lk.path),
