@@ -53,6 +53,7 @@ def test_run_one_and_rerun_config(tmp_path, capsys):
     (["compare", "paper-7"], "scenario: unknown scenario"),
     (["tune", "paper-1", "--u-max", "0"], "--u-max must be finite and > 0"),
     (["bench", "--runs", "0"], "--runs must be >= 1"),
+    (["bench", "--lanes", "3"], "--lanes: must be 1 (scalar), 4 or 8"),
     (["reproduce", "--plant", "segway"], "invalid choice"),
     (["run", "paper-1", "--t-final", "abc"], "--t-final must be a number"),
     (["run"], "give a SCENARIO or --config"),
