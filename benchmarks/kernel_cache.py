@@ -1,7 +1,8 @@
 """First-compile and cache-load time of the generated kernel, per combination of parts.
 
-For each combination, a fresh process with an empty cache (kernel files and numba's cache
-of the parts) times its first ``simulate`` call of one step: generation, import and
+For each combination and each engine path (the scalar path on one run, the lane path on a
+batch of one vector's width), a fresh process with an empty cache (kernel files and numba's
+cache of the parts) times its first ``simulate`` call of one step: generation, import and
 compilation. A second fresh process with that cache times the same call: the cache load.
 Then ``underact run near-upright`` in a new process, with a warm cache, is timed end to end.
 
@@ -38,8 +39,9 @@ def mk(name, plant='qube-servo-2'):
 plant = 'cart-pole' if 'cart-pole' in {label!r} else 'qube-servo-2'
 {combo}
 nominal = ua.plant_params(plant)
+plants = ua.random_plants(nominal, {runs}, seed=0)
 t1 = time.perf_counter()
-ua.simulate(nominal, ctrl, [0.0, 0.0, 0.1, 0.0], elements=els, t_final=1e-4)
+ua.simulate(plants, ctrl, [0.0, 0.0, 0.1, 0.0], elements=els, t_final=1e-4, lanes={lanes})
 print(time.perf_counter() - t1)
 """
 
@@ -52,14 +54,20 @@ def _run(code: str, cache: Path) -> float:
 
 
 def main() -> None:
-    print(f"{'combination':44s} {'first compile (s)':>18s} {'cache load (s)':>15s}")
+    from underact.simulation.lanes import lane_support
+
+    support = lane_support()
+    paths = [("scalar", 1, 1)] + ([("lanes", support.width, support.width)]
+                                  if support.available else [])
+    print(f"{'combination':44s} {'path':>7s} {'first compile (s)':>18s} {'cache load (s)':>15s}")
     with tempfile.TemporaryDirectory() as tmp:
         for i, (label, combo) in enumerate(COMBINATIONS.items()):
-            cache = Path(tmp) / f"c{i}"
-            code = SETUP.format(label=label, combo=combo)
-            first = _run(code, cache)
-            load = _run(code, cache)
-            print(f"{label:44s} {first:18.2f} {load:15.2f}", flush=True)
+            for path, lanes, runs in paths:
+                cache = Path(tmp) / f"c{i}{path}"
+                code = SETUP.format(label=label, combo=combo, lanes=lanes, runs=runs)
+                first = _run(code, cache)
+                load = _run(code, cache)
+                print(f"{label:44s} {path:>7s} {first:18.2f} {load:15.2f}", flush=True)
         cache = Path(tmp) / "cli"
         env = dict(os.environ, UNDERACT_CACHE_DIR=str(cache),
                    NUMBA_CACHE_DIR=str(cache / "numba"))

@@ -162,6 +162,19 @@ class _PaddedPulses(GaussianPulses):
 
 
 @needs_lanes
+def test_the_open_loop_runs_in_lanes(qube):
+    """No controller: every input of the loop is the constant 0."""
+    plants = random_plants(qube, W, spread=0.2, seed=4)
+    x0 = [0.0, 0.0, 0.3, 0.0]
+    a = ua.simulate(plants, None, x0, t_final=0.5, lanes=W, save_every=100)
+    b = ua.simulate(plants, None, x0, t_final=0.5, lanes=1, save_every=100)
+    assert a.info["lanes"] == W
+    _compare(a, b, ("ise_theta", "ise_phi", "residual_phi"))
+    for i in range(W):
+        np.testing.assert_allclose(a.run(i).x, b.run(i).x, rtol=1e-9, atol=1e-12)
+
+
+@needs_lanes
 def test_kernels_built_one_after_another_keep_their_own_parts(qube, tuned):
     """Lane functions are shared between kernels in a process: a kernel built after another
     one was collected must not get the other's right-hand side or observers."""

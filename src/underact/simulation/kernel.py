@@ -684,24 +684,25 @@ def _lane_source(spec: KernelSpec, width: int):
     view_names = [a.arg for a in rhs_def.args.args[6:]]
     rhs_kinds = ("ui", "u", "a", "a", "ua", "b") + ("a",) * len(view_names)
     rhs_name, _ = mod.function(ns["rhs"], rhs_kinds, source=ast.unparse(rhs_def),
-                               globals_=ns, name="rhs_L")
+                               globals_=ns, name="rhs_L", returns=("t", "v", "v", "v", "v"))
 
-    def shim_fn(name, kinds):
+    def shim_fn(name, kinds, returns):
         f = ns[name]
         fsrc = ast.unparse(next(n for n in ast.parse(shim).body
                                 if isinstance(n, ast.FunctionDef) and n.name == name))
-        return mod.function(f, kinds, source=fsrc, globals_=ns, name=f"{name}_L")[0]
+        return mod.function(f, kinds, source=fsrc, globals_=ns, name=f"{name}_L",
+                            returns=returns)[0]
 
     ctrl_check = ""
     if spec.controller is not None:
-        chk = shim_fn("ctrl_check", ("a", "a"))
+        chk = shim_fn("ctrl_check", ("a", "a"), "v")
         ctrl_check = (f"        live = V_mand(alive, V_eq(st, 0.0))\n"
                       f"        sc_ = {chk}(tmp[LAY[{s.x_end}]:LAY[{s.w_end}]], pc, live, NU)\n"
                       f"        st = V_select(V_eq(st, 0.0), sc_, st)")
     obs_start, obs_update = [], []
     for i in range(n_o):
-        f0 = shim_fn(f"obs_start_{i}", ("a", "a", "u", "a", "v", "v", "v"))
-        f1 = shim_fn(f"obs_update_{i}", ("a", "a", "u", "u", "a", "v", "v", "v"))
+        f0 = shim_fn(f"obs_start_{i}", ("a", "a", "u", "a", "v", "v", "v"), None)
+        f1 = shim_fn(f"obs_update_{i}", ("a", "a", "u", "u", "a", "v", "v", "v"), "m")
         obs_start.append(f"        {f0}(acc{i}, po{i}, 0.0, X, u, u_cmd, flag, alive, NU)")
         obs_update.append(f"        stop = V_mor(stop, {f1}(acc{i}, po{i}, t_new, dt, X, u, "
                           f"u_cmd, flag, alive, NU))")

@@ -159,9 +159,11 @@ class LaneModule:
             self.vectorized.append(vectorized)
 
     def function(self, func, kinds: tuple, *, source: str | None = None,
-                 globals_: dict | None = None, name: str | None = None):
+                 globals_: dict | None = None, name: str | None = None, returns=None):
         """The lane version of ``func`` (a numba dispatcher or Python function) for argument
-        kinds ``kinds``: (its name, its return kind). Raises Unsupported."""
+        kinds ``kinds``: (its name, its return kind). ``returns`` fixes the return kind (an
+        entry of the loop returns varying values even where a part returns constants).
+        Raises Unsupported."""
         py = getattr(func, "py_func", func)
         key = (id(py), tuple(kinds))
         sh = self.shared
@@ -191,11 +193,12 @@ class LaneModule:
         try:
             low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__)
             low.entry = name is not None
+            low.force_ret = returns
             src, ret = low.generate()
         except Exception:
             del sh.functions[key]
             raise
-        lname = f"{base}__{_digest(src, kinds, self.width)}"
+        lname = f"{base}__{_digest(src, kinds, returns, self.width)}"
         src = src.replace(f"def {placeholder}(", f"def {lname}(")
         sh.functions[key] = (lname, ret, py)
         if lname not in sh.info:
@@ -536,6 +539,8 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
     # --- code generation ----------------------------------------------------------------------
     def generate(self):
         self.infer()
+        if getattr(self, "force_ret", None) is not None:
+            self.ret = self.force_ret
         sig = [f"{p}__in" if p in self.entry_uniform else p for p in self.params]
         head = f"def {self.lname}({', '.join(sig + ['_m', '_nu'])}):"
         inline = ", inline='always'" if self.mod.inline and not self.entry else ""
