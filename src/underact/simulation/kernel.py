@@ -782,15 +782,21 @@ def build_lane_kernel(spec: KernelSpec, width: int) -> LaneKernel:
 def run_blocks(run, args: tuple, n_blk: int) -> None:
     """``run(*args, first, end)`` over blocks (of lanes) or runs 0 .. n_blk - 1, on numba's
     number of threads: the compiled function releases the GIL, and the work goes out in
-    chunks of a few, so that a thread whose runs stopped early takes more."""
+    chunks of a few, so that a thread whose runs stopped early takes more, and Ctrl-C waits
+    only for the chunks already running."""
     threads = min(numba.get_num_threads(), n_blk)
     if threads <= 1:
         run(*args, 0, n_blk)
         return
     from concurrent.futures import ThreadPoolExecutor
 
-    step = max(1, n_blk // (4 * threads))
+    step = max(1, n_blk // (16 * threads))
     chunks = [(b, min(n_blk, b + step)) for b in range(0, n_blk, step)]
-    with ThreadPoolExecutor(max_workers=threads) as pool:
+    pool = ThreadPoolExecutor(max_workers=threads)
+    try:
         for f in [pool.submit(run, *args, b0, b1) for b0, b1 in chunks]:
             f.result()
+    except BaseException:  # Ctrl-C: the chunks not started are dropped, not waited for
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)

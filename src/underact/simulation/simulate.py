@@ -341,8 +341,8 @@ def simulate(
     META = np.zeros((B, K.N_META))
 
     width = _lane_width(lanes, B)
-    state = (X.copy(), D.copy(), ACC.copy())  # the start, for a block rerun on the scalar path
     if width > 1:
+        state = (X.copy(), D.copy(), ACC.copy())  # the start, for a rerun on the scalar path
         lk = K.build_lane_kernel(spec, width)
         n_blk = -(-B // width)
         XL, DL, ACCL, PL = (_to_lanes(A, width, n_blk) for A in (X, D, ACC, P))
