@@ -28,14 +28,16 @@ from underact.plants import RotaryPendulum
 N = 1_000_000
 
 
-def _timed(f, *args) -> float:
+def timed_ns(f, *args, n: int = N) -> float:
+    """ns per iteration of ``f(n, *args)`` (a compiled loop of n calls), best of three after
+    a warm-up (also used by profile_lanes.py)."""
     f(10, *args)
     best = math.inf
     for _ in range(3):
         t0 = time.perf_counter()
-        f(N, *args)
+        f(n, *args)
         best = min(best, time.perf_counter() - t0)
-    return best / N * 1e9
+    return best / n * 1e9
 
 
 def _make_loops(rhs, to_normal, law, apply, update):
@@ -124,22 +126,22 @@ def main() -> None:
     loops = _make_loops(plant.hooks["rhs"], nf.hooks["to_normal"], type(first).hooks["law"],
                         sat.hooks["apply"], ise.hooks["update"])
     plant_loop, nf_loop, law_loop, elem_loop, obs_loop = loops
-    rows.append(("plant right-hand side (rotary pendulum)", _timed(plant_loop, x.copy(),
+    rows.append(("plant right-hand side (rotary pendulum)", timed_ns(plant_loop, x.copy(),
                                                                    plant.packed())))
-    rows.append(("normal form z = T(x)", _timed(nf_loop, x.copy(), nf.packed())))
+    rows.append(("normal form z = T(x)", timed_ns(nf_loop, x.copy(), nf.packed())))
     for label, c in ft.items():
         rows.append((f"finite-time law, RBF {label}",
-                     _timed(law_loop, x, z.copy(), np.ones(c.n_states), c.packed(),
+                     timed_ns(law_loop, x, z.copy(), np.ones(c.n_states), c.packed(),
                             c.scratch_size())))
     for name in ("lqr", "sliding-mode"):
         c = make_controller(name, "qube-servo-2", nominal)
         loop = _make_loops(plant.hooks["rhs"], nf.hooks["to_normal"], type(c).hooks["law"],
                            sat.hooks["apply"], ise.hooks["update"])[2]
-        rows.append((f"{name} law", _timed(loop, x, z.copy(), np.zeros(0), c.packed(), 0)))
-    rows.append(("saturation element", _timed(elem_loop, x, sat.packed(dt=1e-4))))
-    rows.append(("ISE observer update", _timed(obs_loop, np.concatenate([x, np.ones(82)]),
+        rows.append((f"{name} law", timed_ns(loop, x, z.copy(), np.zeros(0), c.packed(), 0)))
+    rows.append(("saturation element", timed_ns(elem_loop, x, sat.packed(dt=1e-4))))
+    rows.append(("ISE observer update", timed_ns(obs_loop, np.concatenate([x, np.ones(82)]),
                                                ise.packed(ctx))))
-    rows.append(("exp + log + pow + sin (one each, libm)", _timed(lambda n: _libm(n))))
+    rows.append(("exp + log + pow + sin (one each, libm)", timed_ns(lambda n: _libm(n))))
     ctrl = ua.FiniteTimeController(base, nominal)
     ua.simulate(nominal, ctrl, [0.0, 0.0, 0.2, 0.0], t_final=0.01)
     best = math.inf

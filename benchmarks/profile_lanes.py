@@ -17,6 +17,7 @@ import sys
 import time
 
 import numpy as np
+from profile_kernel import timed_ns  # this directory is on sys.path when run as a script
 
 from underact.bench import _setup
 from underact.simulation import kernel as K
@@ -81,13 +82,7 @@ def _one(g, prefix):
 
 
 def _timed(f, *args) -> float:
-    f(10, *args)
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        f(N, *args)
-        best = min(best, time.perf_counter() - t0)
-    return best / N * 1e9
+    return timed_ns(f, *args, n=N)
 
 
 def main() -> int:

@@ -243,18 +243,17 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
     ``cold``: compile into a fresh cache directory (the compile and cache-load times are then
     those of an empty cache), else use the user's cache.
     """
-    from .simulation.lanes import fp64_peak, lane_support
+    from .simulation.lanes import lane_support
     from .simulation.simulate import _lane_width
 
     support = lane_support()
-    width = _lane_width(lanes, max(runs, 8 if support.available else 1)) if lanes != 1 else 1
+    width = _lane_width(lanes, max(runs, support.width))  # the lanes even for a few runs
     cache = tempfile.TemporaryDirectory(prefix="underact-bench-") if cold else None
     old_cache = os.environ.get("UNDERACT_CACHE_DIR")
     if cache is not None:
         os.environ["UNDERACT_CACHE_DIR"] = cache.name
     try:
-        return _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log,
-                    fp64_peak)
+        return _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log)
     finally:
         if cache is not None:
             if old_cache is None:
@@ -264,7 +263,9 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
             cache.cleanup()
 
 
-def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log, fp64_peak) -> dict:
+def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict:
+    from .simulation.lanes import fp64_peak
+
     nominal, ctrl, plants, x0 = _setup(runs, seed)
     paths = [("engine-lanes", width)] if width > 1 else []
     paths.append(("engine-scalar", 1))

@@ -53,6 +53,7 @@ STATUS_CONTROLLER = 16
 # LLVM fast-math flags of every compiled part: contraction (FMA), reassociation, no signed
 # zeros, reciprocal approximations; never "fast" (nnan/ninf would hide divergence checks).
 FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
+FASTMATH_SOURCE = "{" + ", ".join(repr(f) for f in sorted(FASTMATH)) + "}"  # in generated code
 
 
 def _is_finite(v):

@@ -42,7 +42,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from ..parts import FASTMATH
+from ..parts import FASTMATH_SOURCE
 
 __all__ = ["KernelSpec", "build_kernel", "cache_dir", "META_STATUS", "META_DIV_TIME",
            "META_STEPS", "META_N_SAVED", "META_U_PREV", "N_META"]
@@ -239,9 +239,8 @@ def _bounds(lo: int | None, hi: int) -> str:
     return f"{'0' if lo is None else f'LAY[{lo}]'}:LAY[{hi}]"
 
 
-def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
-    """The kernel module's source for a combination, and its LAY slot numbers."""
-    s = Slots(spec)
+def _part_names(spec: KernelSpec) -> list[str]:
+    """``role=module.hook`` of every part of a combination (the generated files' header)."""
     names = [f"plant={_name(spec.plant['rhs'])}", f"disturbance={_name(spec.disturbance['force'])}"]
     if spec.controller is not None:
         names += [f"controller={_name(spec.controller['law'])}",
@@ -249,7 +248,13 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
     names += [f"sensor={_name(m['measure'])}" for m in spec.sensors]
     names += [f"element={_name(e['apply'])}" for e in spec.elements]
     names += [f"observer={_name(o['update'])}" for o in spec.observers]
-    # views made once per run: (name, expression)
+    return names
+
+
+def _views(spec: KernelSpec, s: Slots) -> tuple[list, list]:
+    """The views a run makes once, (name, expression) into P, D, S and ACC: those the
+    right-hand side takes, and the observers'. The same code slices a run's 1-D rows and a
+    block's lane arrays (first axis)."""
     views = [("pp", f"P[{_bounds(None, s.p_plant)}]"), ("pd", f"P[{_bounds(s.p_plant, s.p_dist)}]")]
     if spec.controller is not None:
         views += [("pnf", f"P[{_bounds(s.p_dist, s.p_nf)}]"),
@@ -269,9 +274,17 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
         obs_views += [(f"po{i}", f"P[{_bounds(p_prev, s.p_obs[i])}]"),
                       (f"acc{i}", f"ACC[{_bounds(a_prev, s.a_end[i])}]")]
         p_prev, a_prev = s.p_obs[i], s.a_end[i]
+    return views, obs_views
+
+
+def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
+    """The kernel module's source for a combination, and its LAY slot numbers."""
+    s = Slots(spec)
+    names = _part_names(spec)
+    views, obs_views = _views(spec, s)
     view_names = ", ".join(n for n, _ in views)
     src = _TEMPLATE_HEAD.format(parts="; ".join(names), views=view_names,
-                                fastmath="{" + ", ".join(repr(f) for f in sorted(FASTMATH)) + "}",
+                                fastmath=FASTMATH_SOURCE,
                                 x_end=s.x_end)
     body = []
     g = spec.gate
@@ -437,32 +450,44 @@ _BUILT: dict[str, Kernel] = {}
 _LOCK = threading.Lock()
 
 
-def build_kernel(spec: KernelSpec) -> Kernel:
-    """The kernel of a combination of parts: generated, imported, compiled on first call."""
-    src, slots = generate_source(spec)
-    hooks = spec.hook_functions()
+def _kernel_key(src: str, hooks: dict, extra: str = "") -> str:
+    """The digest naming a generated kernel: its source, every hook's name and source file,
+    this package's sources, the numba and Python versions (and ``extra``)."""
     h = hashlib.sha256(src.encode())
     for name in sorted(hooks):
         h.update(f"{name}={_name(hooks[name])}:{_hook_digest(hooks[name])}".encode())
     h.update(_package_digest().encode())
-    h.update(f"numba {numba.__version__} python {sys.version}".encode())
-    key = h.hexdigest()[:24]
+    h.update(f"numba {numba.__version__} python {sys.version}{extra}".encode())
+    return h.hexdigest()[:24]
+
+
+def _import_generated(path: Path, src: str, mod_name: str, globals_: dict):
+    """Write ``src`` to ``path`` (atomically, unless it is there already) and import it as
+    ``mod_name`` with ``globals_`` injected (numba's cache loader imports it by that name)."""
+    if not path.exists() or path.read_text() != src:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".py.tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(src)
+        os.replace(tmp, path)  # atomic: another process never sees half a file
+    spec_ = importlib.util.spec_from_file_location(mod_name, path)
+    mod = importlib.util.module_from_spec(spec_)
+    mod.__dict__.update(globals_)
+    sys.modules[mod_name] = mod
+    spec_.loader.exec_module(mod)
+    return mod
+
+
+def build_kernel(spec: KernelSpec) -> Kernel:
+    """The kernel of a combination of parts: generated, imported, compiled on first call."""
+    src, slots = generate_source(spec)
+    hooks = spec.hook_functions()
+    key = _kernel_key(src, hooks)
     with _LOCK:
         if key in _BUILT:
             return _BUILT[key]
-        d = cache_dir()
-        path = d / f"k_{key}.py"
-        if not path.exists() or path.read_text() != src:
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=".py.tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(src)
-            os.replace(tmp, path)  # atomic: another process never sees half a file
-        mod_name = f"underact_kernel_{key}"
-        spec_ = importlib.util.spec_from_file_location(mod_name, path)
-        mod = importlib.util.module_from_spec(spec_)
-        mod.__dict__.update(hooks)  # the parts' compiled hooks, as the module's globals
-        sys.modules[mod_name] = mod  # numba's cache loader imports the module by name
-        spec_.loader.exec_module(mod)
+        path = cache_dir() / f"k_{key}.py"
+        # the parts' compiled hooks, as the module's globals
+        mod = _import_generated(path, src, f"underact_kernel_{key}", hooks)
         kernel = Kernel(run_batch=mod.run_batch, slots=slots, key=key, path=path, source=src)
         _BUILT[key] = kernel
         return kernel
@@ -706,29 +731,14 @@ def _lane_source(spec: KernelSpec, width: int):
         obs_start.append(f"        {f0}(acc{i}, po{i}, 0.0, X, u, u_cmd, flag, alive, NU)")
         obs_update.append(f"        stop = V_mor(stop, {f1}(acc{i}, po{i}, t_new, dt, X, u, "
                           f"u_cmd, flag, alive, NU))")
-    # the views of run_one, on lane arrays (slicing the first axis is the same code)
-    view_lines = []
-    for line in src.splitlines():
-        st = line.strip()
-        if line.startswith("    ") and not line.startswith("     ") and " = " in st:
-            name, expr = st.split(" = ", 1)
-            if name in view_names or (name[:3] in ("po", "acc") and name[3:].isdigit()) \
-                    or (name[:2] == "po" and name[2:].isdigit()):
-                if expr.startswith(("P[", "D[", "ACC[", "S[")):
-                    view_lines.append(f"    {name} = {expr}")
-    seen, views_def = set(), []
-    for v in view_lines:  # the first definition of each name (those of run_one)
-        n = v.split(" = ")[0].strip()
-        if n not in seen:
-            seen.add(n)
-            views_def.append(v)
-    names = [f"plant={_name(spec.plant['rhs'])}"]
-    head = _LANE_HEAD.format(width=width, parts=", ".join(names),
+    views, obs_views = _views(spec, s)  # those of run_one, on lane arrays
+    head = _LANE_HEAD.format(width=width, parts="; ".join(_part_names(spec)),
                              vectorized=", ".join(sorted(set(mod.vectorized))) or "-",
                              fallbacks="; ".join(mod.fallbacks) or "-",
-                             fastmath="{" + ", ".join(repr(f) for f in sorted(FASTMATH)) + "}")
+                             fastmath=FASTMATH_SOURCE)
     run = _LANE_RUN.format(
-        view_defs="\n".join(views_def), rhs=rhs_name, views=", ".join(view_names),
+        view_defs="\n".join(f"    {n} = {e}" for n, e in views + obs_views), rhs=rhs_name,
+        views=", ".join(view_names),
         obs_start="\n".join(obs_start) or "        pass",
         obs_update="\n".join(obs_update) or "        pass", ctrl_check=ctrl_check,
         n_scratch=s.n_scratch, STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS,
@@ -748,29 +758,12 @@ def build_lane_kernel(spec: KernelSpec, width: int) -> LaneKernel:
            "kernel) ---\n" + "\n".join("# " + line if line else "#"
                                          for line in lane_src.splitlines()) + "\n" + body)
     hooks = spec.hook_functions()
-    h = hashlib.sha256(src.encode())
-    for name in sorted(hooks):
-        h.update(f"{name}={_name(hooks[name])}:{_hook_digest(hooks[name])}".encode())
-    h.update(_package_digest().encode())
-    h.update(f"numba {numba.__version__} python {sys.version} lanes {width}".encode())
-    key = h.hexdigest()[:24]
+    key = _kernel_key(src, hooks, f" lanes {width}")
     with _LOCK:
         if key in _BUILT_LANES:
             return _BUILT_LANES[key]
-        d = cache_dir()
-        path = d / f"kl_{key}.py"
-        if not path.exists() or path.read_text() != src:
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=".py.tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(src)
-            os.replace(tmp, path)
-        mod_name = f"underact_lanes_{key}"
-        spec_ = importlib.util.spec_from_file_location(mod_name, path)
-        m = importlib.util.module_from_spec(spec_)
-        m.__dict__.update(mod.globals)
-        m.__dict__.update(hooks)
-        sys.modules[mod_name] = m
-        spec_.loader.exec_module(m)
+        path = cache_dir() / f"kl_{key}.py"
+        m = _import_generated(path, src, f"underact_lanes_{key}", {**mod.globals, **hooks})
         kernel = LaneKernel(run_lanes=m.run_lanes, slots=slots, key=key, path=path, source=src,
                             width=width, vectorized=tuple(sorted(set(mod.vectorized))),
                             fallbacks=tuple(mod.fallbacks), body=body,

@@ -30,12 +30,13 @@ from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic, models, register_model
 
+from ..parts import FASTMATH
+
 __all__ = ["LaneSupport", "lane_support", "lane_ops", "LaneVec", "LaneMask", "MATH_FUNCTIONS"]
 
-# the fast-math flags of the scalar parts (underact.parts.FASTMATH), on every vector op
-_FLAGS = ("contract", "reassoc", "nsz", "arcp")
+_FLAGS = tuple(sorted(FASTMATH))  # the scalar parts' fast-math flags, on every vector op
 
-# math functions of the vectorizer: name -> (number of arguments, libmvec base name)
+# math functions of the vectorizer (the libmvec base names): name -> number of arguments
 MATH_FUNCTIONS = {"exp": 1, "log": 1, "sin": 1, "cos": 1, "tan": 1, "atanh": 1, "tanh": 1,
                   "asinh": 1, "acosh": 1, "sinh": 1, "cosh": 1, "atan": 1, "asin": 1,
                   "acos": 1, "expm1": 1, "log1p": 1, "log2": 1, "log10": 1, "cbrt": 1,
@@ -315,29 +316,22 @@ def _build_ops(W: int) -> dict:  # noqa: C901 - one table of small intrinsics
         return mty(a), codegen
     ops["isfinite"] = isfinite
 
-    @intrinsic
-    def select(typingctx, m, a, b):
-        if not (is_maskish(m) and is_num(a) and is_num(b)):
-            return None
+    def selector(name, ok, conv, rty):
+        """select(m, a, b): a in the lanes of m, else b (numbers, or masks for mselect)."""
+        @intrinsic
+        def op(typingctx, m, a, b):
+            if not (is_maskish(m) and ok(a) and ok(b)):
+                return None
 
-        def codegen(context, builder, sig, args):
-            return builder.select(msplat(builder, args[0], sig.args[0]),
-                                  splat(builder, args[1], sig.args[1]),
-                                  splat(builder, args[2], sig.args[2]))
-        return vty(m, a, b), codegen
-    ops["select"] = select
+            def codegen(context, builder, sig, args):
+                return builder.select(msplat(builder, args[0], sig.args[0]),
+                                      conv(builder, args[1], sig.args[1]),
+                                      conv(builder, args[2], sig.args[2]))
+            return rty(m, a, b), codegen
+        ops[name] = op
 
-    @intrinsic
-    def mselect(typingctx, m, a, b):
-        if not (is_maskish(m) and is_maskish(a) and is_maskish(b)):
-            return None
-
-        def codegen(context, builder, sig, args):
-            return builder.select(msplat(builder, args[0], sig.args[0]),
-                                  msplat(builder, args[1], sig.args[1]),
-                                  msplat(builder, args[2], sig.args[2]))
-        return mty(m, a, b), codegen
-    ops["mselect"] = mselect
+    selector("select", is_num, splat, vty)
+    selector("mselect", is_maskish, msplat, mty)
 
     @intrinsic
     def tofloat(typingctx, m):  # a mask as 1.0 / 0.0
@@ -550,7 +544,8 @@ def _scalar_math(W: int, ops: dict, names: list) -> dict:
 
 
 def _composite(W: int, ops: dict) -> dict:
-    """Operations written in terms of the intrinsics: any, uniform values, gathers."""
+    """Operations written in terms of the intrinsics: uniform values, gathers and scatters,
+    floor division and modulo."""
     V_bits, V_lane, V_insert, V_bc = ops["bits"], ops["lane"], ops["insert"], ops["bc"]
     V_mbc, V_load, V_eq, V_mand, V_mnot = (ops["mbc"], ops["load"], ops["eq"], ops["mand"],
                                            ops["mnot"])
@@ -561,24 +556,28 @@ def _composite(W: int, ops: dict) -> dict:
     first = ops["first"]
 
     @jit
+    def differs(v, x, m):
+        """True when a lane of m holds another value than x."""
+        return V_bits(V_mand(m, V_mnot(V_eq(v, x)))) != 0
+
+    @jit
     def uni(a, m, nu):
         """The value of a varying number that the code needs uniform (a loop bound, a slice):
         its value in the first lane of m; nu[0] = 1 when another lane of m differs (the
         block is then run again on the scalar path)."""
         v = V_bc(a)
         x = V_lane(v, first(m))
-        if V_bits(V_mand(m, V_mnot(V_eq(v, x)))) != 0:
+        if differs(v, x, m):
             nu[0] = 1.0
         return x
 
     @jit
     def loadi(arr, idx, m):
         """arr[idx] for a varying index: one row load when every lane of m has the same
-        index, else a gather (lanes outside m read row 0... of their own column only if
-        in range; they are never used)."""
+        index, else a gather of the lanes of m (the others are 0 and never used)."""
         iv = V_bc(idx)
         i0 = V_lane(iv, first(m))
-        if V_bits(V_mand(m, V_mnot(V_eq(iv, i0)))) == 0:
+        if not differs(iv, i0, m):
             return V_load(arr, int(i0))
         b = V_bits(V_mbc(m))
         r = V_bc(0.0)
@@ -592,7 +591,7 @@ def _composite(W: int, ops: dict) -> dict:
         """arr[idx] := val in the lanes of m, for a varying index."""
         iv = V_bc(idx)
         i0 = V_lane(iv, first(m))
-        if V_bits(V_mand(m, V_mnot(V_eq(iv, i0)))) == 0:
+        if not differs(iv, i0, m):
             V_mstore(arr, int(i0), val, m)
             return
         v = V_bc(val)

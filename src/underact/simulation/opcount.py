@@ -54,12 +54,12 @@ def python_ops(W: int, count: OpCount) -> dict:
     from .lanes import MATH_FUNCTIONS
 
     def bc(x):
-        if isinstance(x, np.ndarray):
-            return x.astype(np.float64) if x.dtype == bool else x
-        return np.full(W, float(x))
+        if isinstance(x, np.ndarray) and x.dtype == bool:
+            return x.astype(np.float64)
+        return _full(x, W, float)
 
     def mb(x):
-        return x if isinstance(x, np.ndarray) else np.full(W, bool(x))
+        return _full(x, W, bool)
 
     def counted(name, f):
         def op(*args):
@@ -124,33 +124,35 @@ def _insert(v, i, x):
     return v
 
 
+def _full(x, n: int, typ):
+    """x as a length-n array of lanes (a uniform x broadcast)."""
+    return x if isinstance(x, np.ndarray) else np.full(n, typ(x))
+
+
 def _mstore(arr, i, v, m):
-    m = m if isinstance(m, np.ndarray) else np.full(arr.shape[1], bool(m))
-    v = v if isinstance(v, np.ndarray) else np.full(arr.shape[1], float(v))
-    arr[int(i)][m] = v[m]
+    n = arr.shape[1]
+    m = _full(m, n, bool)
+    arr[int(i)][m] = _full(v, n, float)[m]
 
 
 def _loadi(arr, idx, m):
-    idx = idx if isinstance(idx, np.ndarray) else np.full(arr.shape[1], float(idx))
-    out = np.zeros(arr.shape[1])
-    m = m if isinstance(m, np.ndarray) else np.full(arr.shape[1], bool(m))
-    for lane in np.flatnonzero(m):
+    n = arr.shape[1]
+    idx, out = _full(idx, n, float), np.zeros(n)
+    for lane in np.flatnonzero(_full(m, n, bool)):
         out[lane] = arr[int(idx[lane]), lane]
     return out
 
 
 def _mstorei(arr, idx, v, m):
-    idx = idx if isinstance(idx, np.ndarray) else np.full(arr.shape[1], float(idx))
-    v = v if isinstance(v, np.ndarray) else np.full(arr.shape[1], float(v))
-    m = m if isinstance(m, np.ndarray) else np.full(arr.shape[1], bool(m))
-    for lane in np.flatnonzero(m):
+    n = arr.shape[1]
+    idx, v = _full(idx, n, float), _full(v, n, float)
+    for lane in np.flatnonzero(_full(m, n, bool)):
         arr[int(idx[lane]), lane] = v[lane]
 
 
 def _uni(a, m, nu):
-    a = a if isinstance(a, np.ndarray) else np.full(len(m), float(a))
-    m = m if isinstance(m, np.ndarray) else np.full(len(a), bool(m))
-    act = np.flatnonzero(m)
+    n = len(m) if isinstance(m, np.ndarray) else len(a)
+    a, act = _full(a, n, float), np.flatnonzero(_full(m, n, bool))
     first = act[0] if act.size else 0
     if act.size and np.any(a[act] != a[first]):
         nu[0] = 1.0

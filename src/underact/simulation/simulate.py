@@ -340,6 +340,10 @@ def simulate(
     out_u = np.zeros((B, S))
     META = np.zeros((B, K.N_META))
 
+    def run_scalar(Xs, Ds, As, Ps, k0, k1, ot, oX, ou, meta):
+        K.run_blocks(kern.run_batch, (Xs, Ds, As, Ps, LAY, k0, k1, dt, int(save_every), ot, oX,
+                                      ou, meta), len(Xs))
+
     width = _lane_width(lanes, B)
     if width > 1:
         state = (X.copy(), D.copy(), ACC.copy())  # the start, for a rerun on the scalar path
@@ -356,8 +360,7 @@ def simulate(
             K.run_blocks(run_lanes, args, n_blk)
     else:
         def step_batch(k0, k1):
-            K.run_blocks(kern.run_batch, (X, D, ACC, P, LAY, k0, k1, dt, int(save_every),
-                                          out_t, out_X, out_u, META), B)
+            run_scalar(X, D, ACC, P, k0, k1, out_t, out_X, out_u, META)
 
     chunk = max(1, min(n_steps, int(round(0.5 / dt)))) if progress else n_steps
     bar = None
@@ -384,14 +387,10 @@ def simulate(
             A[:] = _from_lanes(AL, B)
         redo = np.flatnonzero(np.repeat(NU[:, 0] != 0.0, width)[:B])
         if redo.size:  # a block whose runs differ in a loop bound: the scalar path, from 0
-            sub = [np.ascontiguousarray(a[redo]) for a in state] + [P[redo]]
-            o_t, o_X, o_u = np.zeros_like(out_t[redo]), np.zeros_like(out_X[redo]), \
-                np.zeros_like(out_u[redo])
-            meta = np.zeros_like(META[redo])
-            K.run_blocks(kern.run_batch, (sub[0], sub[1], sub[2], np.ascontiguousarray(sub[3]),
-                                          LAY, 0, n_steps, dt, int(save_every), o_t, o_X, o_u,
-                                          meta), redo.size)
-            X[redo], D[redo], ACC[redo] = sub[0], sub[1], sub[2]
+            Xs, Ds, As = (a[redo] for a in state)  # fancy indexing: contiguous copies
+            o_t, o_X, o_u, meta = (np.zeros_like(a[redo]) for a in (out_t, out_X, out_u, META))
+            run_scalar(Xs, Ds, As, P[redo], 0, n_steps, o_t, o_X, o_u, meta)
+            X[redo], D[redo], ACC[redo] = Xs, Ds, As
             out_t[redo], out_X[redo], out_u[redo], META[redo] = o_t, o_X, o_u, meta
         lane_info.update({"lane_kernel": lk.key, "lane_kernel_path": str(lk.path),
                           "lane_fallbacks": list(lk.fallbacks), "scalar_reruns": int(redo.size)})

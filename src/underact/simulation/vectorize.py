@@ -30,6 +30,7 @@ import math
 import textwrap
 from dataclasses import dataclass, field
 
+from ..parts import FASTMATH_SOURCE
 from .lanes import MATH_FUNCTIONS, lane_ops
 
 __all__ = ["LaneModule", "Unsupported"]
@@ -50,6 +51,8 @@ _BIN = {ast.Add: ("+", "add"), ast.Sub: ("-", "sub"), ast.Mult: ("*", "mul"),
         ast.Mod: ("%", "mod")}
 _CMP = {ast.Lt: ("<", "lt"), ast.LtE: ("<=", "le"), ast.Gt: (">", "gt"), ast.GtE: (">=", "ge"),
         ast.Eq: ("==", "eq"), ast.NotEq: ("!=", "ne")}
+_NUMPY_NAMES = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
+                "arctan2": "atan2", "power": "pow", "absolute": "abs"}  # numpy -> math names
 _UNARY_MATH = {"sqrt": "sqrt", "fabs": "abs", "floor": "floor", "ceil": "ceil",
                "trunc": "trunc", "isfinite": "isfinite"}
 
@@ -135,7 +138,6 @@ class LaneModule:
     used: list = field(default_factory=list)  # names of the functions this kernel calls
     fallbacks: list = field(default_factory=list)  # "name: reason" of calls run lane by lane
     vectorized: list = field(default_factory=list)  # the hooks rewritten
-    inline: bool = False  # numba-inline the lane versions into their callers (slow compile)
 
     def __post_init__(self):
         self.shared = _shared(self.width)
@@ -191,9 +193,7 @@ class LaneModule:
         sh.functions[key] = (placeholder, None, py)  # recursion guard
         n_fb, n_used = len(self.fallbacks), len(self.used)
         try:
-            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__)
-            low.entry = name is not None
-            low.force_ret = returns
+            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__, returns)
             src, ret = low.generate()
         except Exception:
             del sh.functions[key]
@@ -224,7 +224,7 @@ class LaneModule:
 
 class _Lowering:  # noqa: PLR0904 - one method per construct
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
-                 lname: str, qualname: str):
+                 lname: str, qualname: str, force_ret=None):
         self.mod = mod
         self.fdef = fdef
         self.g = g
@@ -238,6 +238,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
             raise Unsupported(f"{qualname}: {len(kinds)} arguments for {len(self.params)}")
         self.kinds = dict(zip(self.params, kinds, strict=True))
         self.ret = None
+        self.force_ret = force_ret  # the return kind an entry of the loop must have
         self.lines: list[str] = []
         self.tmp = 0
         self.needs_uniform: set[str] = set()  # names used in loop bounds and slice bounds
@@ -384,16 +385,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
     def kind(self, node):  # noqa: C901, PLR0911, PLR0912
         """The kind of an expression (no code)."""
         if isinstance(node, ast.Constant):
-            v = node.value
-            if isinstance(v, bool):
-                return "b"
-            if isinstance(v, int):
-                return "ui"
-            if isinstance(v, float):
-                return "u"
-            if v is None:
-                return "none"
-            raise Unsupported(f"{self.qualname}: constant {v!r}")
+            return "none" if node.value is None else self._global_kind(node.value)
         if isinstance(node, ast.Name):
             if node.id in self.kinds:
                 return self.kinds[node.id]
@@ -469,13 +461,14 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         raise Unsupported(f"{self.qualname}: expression {type(node).__name__}")
 
     def _global_kind(self, v):
+        """The kind of a constant (a literal or a global's value)."""
         if isinstance(v, bool):
             return "b"
         if isinstance(v, int):
             return "ui"
         if isinstance(v, float):
             return "u"
-        raise Unsupported(f"{self.qualname}: global value of type {type(v).__name__}")
+        raise Unsupported(f"{self.qualname}: constant of type {type(v).__name__}")
 
     def _callee(self, node):
         """What a call calls: ("math", name) | ("builtin", name) | ("hook", dispatcher)."""
@@ -503,8 +496,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         what, obj = self._callee(node)
         ks = [self.kind(a) for a in node.args]
         if what == "math":
-            name = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
-                    "arctan2": "atan2", "power": "pow", "absolute": "abs"}.get(obj, obj)
+            name = _NUMPY_NAMES.get(obj, obj)
             if name == "isfinite":
                 return "b" if all(k in UNIFORM for k in ks) else "m"
             if name not in MATH_FUNCTIONS and name not in _UNARY_MATH and name != "abs":
@@ -539,13 +531,11 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
     # --- code generation ----------------------------------------------------------------------
     def generate(self):
         self.infer()
-        if getattr(self, "force_ret", None) is not None:
+        if self.force_ret is not None:
             self.ret = self.force_ret
         sig = [f"{p}__in" if p in self.entry_uniform else p for p in self.params]
         head = f"def {self.lname}({', '.join(sig + ['_m', '_nu'])}):"
-        inline = ", inline='always'" if self.mod.inline and not self.entry else ""
-        self.lines = [f"@numba.njit(fastmath={{'contract', 'reassoc', 'nsz', 'arcp'}}, "
-                      f"_nrt=False{inline})", head,
+        self.lines = [f"@numba.njit(fastmath={FASTMATH_SOURCE}, _nrt=False)", head,
                       f"    # lane version of {self.qualname} (generated)"]
         for name, k in sorted(self.kinds.items()):
             if name in self.params:
@@ -564,9 +554,9 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
                 self.emit(f"_ret{i} = {'V_mbc(False)' if k in ('m', 'b') else 'V_bc(0.0)'}", 1)
         self.emit("_act = _m", 1)
         self.block(self.fdef.body, 1, "_act", 0)
-        if rk not in (None, "none"):
-            if self.masked_returns:
-                self.emit(f"return {self._ret_tuple()}", 1)
+        ends_in_return = bool(self.fdef.body) and isinstance(self.fdef.body[-1], ast.Return)
+        if rk not in (None, "none") and self.masked_returns and not ends_in_return:
+            self.emit(f"return {self._ret_tuple()}", 1)  # the lanes that fell off the end
         self.ret = rk if rk is not None else "none"
         return "\n".join(self.lines), self.ret
 
@@ -861,8 +851,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         what, obj = self._callee(node)
         args = [self.expr(a, ind, cm) for a in node.args]
         if what == "math":
-            name = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
-                    "arctan2": "atan2", "power": "pow", "absolute": "abs"}.get(obj, obj)
+            name = _NUMPY_NAMES.get(obj, obj)
             if k in UNIFORM:
                 if name == "abs":
                     return f"abs({args[0][0]})", k
