@@ -3,7 +3,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from underact.powers import apow, homogeneous_exponents, rational_power, spow
+from underact.powers import apow, homogeneous_exponents, rational_power, spow, spow_nb
 
 
 def test_paper_exponents_n4():
@@ -46,3 +46,11 @@ def test_even_over_odd_is_abs():
 def test_even_denominator_rejected():
     with pytest.raises(ValueError, match="denominator"):
         rational_power(-1.0, (1, 2))
+
+
+@pytest.mark.parametrize("p", [0.3, 0.77, 1.0, 1.4])
+def test_compiled_spow_matches_spow_on_both_signs_and_zero(p):
+    xs = np.array([-2.5, -1e-9, 0.0, 1e-9, 0.7, 3.0])
+    got = np.array([spow_nb(float(x), p) for x in xs])
+    np.testing.assert_allclose(got, spow(xs, p), rtol=1e-15, atol=0.0)
+    assert got[2] == 0.0 and got[0] < 0.0 < got[-1]
