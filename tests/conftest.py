@@ -3,6 +3,15 @@ import pytest
 
 import underact as ua
 from underact.plants import PAPER1_PERTURBATION
+from underact.simulation.lanes import lane_support
+
+# Every engine path this process runs: 1 (scalar) and each lane width; UNDERACT_LANES narrows
+# it (1: the scalar path only; 4: the AVX2 path also on an AVX-512 CPU). A test of a claim
+# that holds on one path takes one of these explicitly (``lanes=``), never the automatic
+# choice, whose width depends on the CPU; such tests are marked ``engine_path`` and .ci/run
+# runs them again under each path the CPU has.
+ENGINE_PATHS = [pytest.param(w, id="scalar" if w == 1 else f"lanes{w}")
+                for w in (1, *lane_support().widths)]
 
 
 @pytest.fixture(scope="session")

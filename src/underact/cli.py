@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -448,7 +449,7 @@ def cmd_montecarlo(args) -> int:
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
                           chunk=args.chunk, x0_spread=tuple(args.x0_spread or ()),
                           disturbance_range=args.disturbance,
-                          early_exit=not args.no_early_exit)
+                          early_exit=not args.no_early_exit, lanes=args.lanes)
     _check_controllers(spec.controllers, args.plant)
     from .progress import RunProgress
 
@@ -461,7 +462,8 @@ def cmd_montecarlo(args) -> int:
     pairs = [paired_comparison(df, a, b, lv) for lv in spec.levels
              for a, b in itertools.combinations(spec.controllers, 2)]
     out = Path(args.out)
-    (out / "summary.json").write_text(dumps({"version": __version__, "spec": spec.to_dict(),
+    recorded = json.loads((out / "manifest.json").read_text())["spec"]  # its engine path too
+    (out / "summary.json").write_text(dumps({"version": __version__, "spec": recorded,
                                              "summary": summary, "paired": pairs,
                                              "wall_s": wall}, indent=2))
     plot_study(df, summary, out / "montecarlo.png",
@@ -478,6 +480,10 @@ def cmd_montecarlo(args) -> int:
         print(f"±{100 * p['level']:g} %: {p['a']} vs {p['b']}: {p['a_only']} runs only "
               f"{p['a']} settled, {p['b_only']} only {p['b']}; McNemar p = "
               f"{p['p_value']:.3g} ({verdict} at 5 %)")
+    from .analysis.montecarlo import path_name
+
+    print(f"engine path of every chunk: {path_name(recorded['lanes'])} ({recorded['lanes']} "
+          f"run{'s' if recorded['lanes'] > 1 else ''} per vector; recorded in manifest.json)")
     print(f"wrote {out}/runs/ (Parquet), summary.json, montecarlo.png ({wall:.1f} s)")
     return 0
 
@@ -583,15 +589,30 @@ def cmd_hardware_check(args) -> int:
 def cmd_rerun(args) -> int:
     from .analysis.montecarlo import rerun_row
 
-    stored, again = rerun_row(args.dir, args.run_id, controller=args.controller,
-                              level=args.level)
+    stored, again, paths = rerun_row(args.dir, args.run_id, controller=args.controller,
+                                     level=args.level)
+    if paths["stored"] == paths["rerun"] or paths["stored"] is None:
+        rows = [[k, _fmt(stored[k], ".17g"), _fmt(again[k], ".17g"),
+                 "yes" if stored[k] == again[k] else "NO"] for k in stored]
+        print(_align(["metric", "stored", "re-run", "equal"], rows))
+        same = all(stored[k] == again[k] for k in stored)
+        print("re-run equals the stored row bit for bit" if same else
+              "re-run differs from the stored row (see docs/numerics.md: the process that "
+              "compiled a kernel differs from later ones in the last bits)")
+        return 0
+    from .analysis.montecarlo import path_name
+    from .simulation.paths import compare_across_paths
+
+    print(f"this machine cannot run the row's engine path ({path_name(paths['stored'])}, "
+          f"{paths['stored']} runs per vector); re-run on the {path_name(paths['rerun'])} path "
+          f"and compared within the cross-path tolerances (docs/numerics.md), not bit for bit")
+    verdict = compare_across_paths(stored, again, paths["dt"])
     rows = [[k, _fmt(stored[k], ".17g"), _fmt(again[k], ".17g"),
-             "yes" if stored[k] == again[k] else "NO"] for k in stored]
-    print(_align(["metric", "stored", "re-run", "equal"], rows))
-    same = all(stored[k] == again[k] for k in stored)
-    print("re-run equals the stored row bit for bit" if same else
-          "re-run differs from the stored row (see docs/numerics.md: the process that "
-          "compiled a kernel differs from later ones in the last bits)")
+             ("yes" if verdict[k][0] else "NO") + f" ({verdict[k][1]})"] for k in stored]
+    print(_align(["metric", "stored", "re-run", "within tolerance"], rows))
+    ok = all(v[0] for v in verdict.values())
+    print("re-run agrees with the stored row within the cross-path tolerances" if ok else
+          "re-run differs from the stored row beyond the cross-path tolerances")
     return 0
 
 
@@ -757,6 +778,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="underact", description="Finite-time adaptive RBFNN control of "
                 "underactuated systems (Ghommam & Chemori 2017), faithful and repaired.")
     p.add_argument("--version", action="version", version=f"underact {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback when a --load file fails (also "
+                        "UNDERACT_DEBUG=1)")
     p.add_argument("--load", action="append", metavar="FILE",
                    help="a Python file that registers your own plants or controllers "
                         "(underact.symbolic's System.register), run first; repeatable")
@@ -911,6 +935,11 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--no-early-exit", action="store_true",
                     help="run every run to the horizon (default: stop once settled; a "
                          "diverged run always stops)")
+    mc.add_argument("--lanes", type=_lanes_arg, default=None,
+                    help="the engine path of every chunk: 4 or 8 runs per SIMD vector, or 1 "
+                         "(scalar); default: this machine's choice when the study starts, "
+                         "kept in the manifest for a resume (4 runs on AVX2 and AVX-512 "
+                         "alike, 1 anywhere)")
     mc.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the chunks on this Dask distributed scheduler (e.g. "
                          "tcp://10.0.0.1:8786) instead of here; this process writes them")
@@ -1086,16 +1115,59 @@ def _load_plugin(path: str) -> None:
     runpy.run_path(path, run_name="underact_plugin")
 
 
+def _library_file(filename: str) -> bool:
+    """True for a frame of underact itself, Python's standard library or an installed package
+    (a traceback through them says nothing about the user's file)."""
+    import sysconfig
+
+    if filename.startswith("<"):  # <frozen runpy>, <string>
+        return True
+    f = Path(filename).resolve()
+    roots = [Path(__file__).resolve().parent] + [
+        Path(sysconfig.get_paths()[k]).resolve() for k in ("stdlib", "platstdlib", "purelib",
+                                                            "platlib")]
+    return any(f.is_relative_to(r) for r in roots)
+
+
+def plugin_error(path: str, exc: BaseException) -> str:
+    """One message for a ``--load`` file that failed: the file, the line, the exception, then
+    the user's own frames (none of underact's, the standard library's or a package's)."""
+    import traceback
+
+    if isinstance(exc, SyntaxError) and exc.filename:
+        where, frames = f"{exc.filename}, line {exc.lineno}", []
+        text = (exc.text or "").strip()
+        msg = f"SyntaxError: {exc.msg}" + (f": {text}" if text else "")
+    else:
+        frames = [f for f in traceback.extract_tb(exc.__traceback__)
+                  if not _library_file(f.filename)]
+        where = f"{frames[-1].filename}, line {frames[-1].lineno}" if frames else path
+        msg = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    lines = [f"underact: error: --load {path}: {where}: {msg}"]
+    if len(frames) > 1:  # the path through the user's own code, outermost first
+        lines += [f"  {f.filename}, line {f.lineno}, in {f.name}: {(f.line or '').strip()}"
+                  for f in frames]
+    lines.append("  (--debug or UNDERACT_DEBUG=1 shows the full traceback)")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (``argv`` without the program name; ``sys.argv`` by default) and
     return the exit status: 0, 2 for a bad input (one line on stderr), 130 on Ctrl-C."""
     argv = list(sys.argv[1:] if argv is None else argv)
     argv, loads = _take_loads(argv)
+    debug = "--debug" in argv or os.environ.get("UNDERACT_DEBUG", "") not in ("", "0")
     for path in loads:  # a user's plants, registered before the choices of --plant are made
+        if not Path(path).is_file():
+            print(f"underact: error: --load {path}: no such file (give a Python file that "
+                  f"registers plants)", file=sys.stderr)
+            return 2
         try:
             _load_plugin(path)
-        except (UnderactError, ValueError, OSError) as exc:
-            print(f"underact: error: --load {path}: {exc}", file=sys.stderr)
+        except Exception as exc:  # anything the user's file raises, a SyntaxError too
+            if debug:
+                raise
+            print(plugin_error(path, exc), file=sys.stderr)
             return 2
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(argv))

@@ -49,7 +49,7 @@ from .plants.base import fields_dict, perturbed_copy
 __all__ = ["System", "system_from_lagrangian", "system_from_matrices",
            "TabulatedIntegral", "GENERATOR_VERSION"]
 
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"  # 3: the class conditions of _check_class
 _TABLE_POINTS = 2001  # knots of a tabulated z1 integral over the domain
 
 
@@ -626,7 +626,7 @@ def system_from_lagrangian(T, V, q, qd, *, actuated, params: dict, name: str = "
     return _build(M, h, V, q, qd, params=params, name=name, input_vector=input_vector,
                   state_units=state_units, input_unit=input_unit, uncertain=uncertain,
                   lqr_x_max=lqr_x_max, disturbance_scale=disturbance_scale, u_rated=u_rated,
-                  sources={"T": sp.srepr(T), "V": sp.srepr(V)})
+                  sources={"T": sp.srepr(T), "V": sp.srepr(V)}, potential_in_h=True)
 
 
 def system_from_matrices(M, h, V, q, qd, *, actuated, params: dict, name: str = "system",
@@ -676,7 +676,7 @@ def system_from_matrices(M, h, V, q, qd, *, actuated, params: dict, name: str = 
                   input_vector=input_vector, state_units=state_units, input_unit=input_unit,
                   uncertain=uncertain, lqr_x_max=lqr_x_max,
                   disturbance_scale=disturbance_scale, u_rated=u_rated,
-                  sources={"M": sp.srepr(M), "h": sp.srepr(h)})
+                  sources={"M": sp.srepr(M), "h": sp.srepr(h)}, potential_in_h=False)
 
 
 def _derivation_key(*parts) -> str:
@@ -716,18 +716,19 @@ def _store_derivation(key: str, mod, case: str, closed: bool) -> None:
 
 
 def _build(M, h, V, q, qd, *, params, name, input_vector, state_units, input_unit, uncertain,
-           lqr_x_max, disturbance_scale, u_rated, sources) -> System:
+           lqr_x_max, disturbance_scale, u_rated, sources, potential_in_h) -> System:
     sp = _sympy()
     params = dict(params)
     psyms = list(params)
-    key = _derivation_key(M, h, V, *q, *qd, sp.Matrix(input_vector or [1, 0]), *psyms)
+    key = _derivation_key(M, h, V, *q, *qd, sp.Matrix(input_vector or [1, 0]), *psyms,
+                          potential_in_h)
     hit = _cached_derivation(key)
     if hit is not None:
         mod, case, closed = hit
         for s_, v in params.items():
             check_real("params ", str(s_), v)
     else:
-        mod, case, closed = _derive(M, h, V, q, qd, params, input_vector)
+        mod, case, closed = _derive(M, h, V, q, qd, params, input_vector, potential_in_h)
         _store_derivation(key, mod, case, closed)
     qa, qu = q
     names = (str(qa), f"{qa}_dot", str(qu), f"{qu}_dot")
@@ -742,7 +743,57 @@ def _build(M, h, V, q, qd, *, params, name, input_vector, state_units, input_uni
         sources={**sources, "derivation": key})
 
 
-def _derive(M, h, V, q, qd, params, input_vector):
+def _terms_with(expr, sym) -> list:
+    """The additive terms of ``expr`` (expanded) that contain ``sym``."""
+    return [t for t in _sympy().Add.make_args(_sympy().expand(expr)) if sym in t.free_symbols]
+
+
+def _check_class(M, h, V, q, qd, case: str, potential_in_h: bool) -> None:
+    """The conditions under which ``M q'' + h = B u`` reaches the strict-feedback chain of
+    eq. (8) (derived in docs/normal_form.md, "Which systems reach the chain"); each failure
+    is a ConfigError naming the condition and the term that breaks it. (The input condition,
+    B = [b, 0], and M free of q_a and of the velocities are checked by the caller.)
+
+    ``potential_in_h``: h was formed from V (a Lagrangian), so a gravity term is named as V's.
+    """
+    sp = _sympy()
+    qa, qu = q
+    qad, qud = qd
+    where_g = "V" if potential_in_h else "h"
+    # (P) no potential coupling: the unactuated row must not depend on q_a, else z2' depends
+    # on z1 and the chain is not triangular (gravity acting on both links does this)
+    dvu = sp.diff(V, qu)
+    bad = _terms_with(dvu, qa) if potential_in_h else []
+    if bad and sp.simplify(sp.diff(dvu, qa)) != 0:
+        raise ConfigError(
+            f"V: the potential couples the coordinates: dV/d{qu} has the term {bad[0]}, which "
+            f"depends on the actuated coordinate {qa} (d^2V/d{qa}d{qu} = "
+            f"{sp.simplify(sp.diff(V, qa, qu))}, not 0). The unactuated equation then depends "
+            f"on {qa}, so z2' depends on z1 and no strict-feedback chain (eq. 8) exists; the "
+            f"class needs V = V_a({qa}) + V_u({qu}) (gravity on the unactuated link only)")
+    hu = sp.expand(h[1])
+    if sp.simplify(sp.diff(hu, qa)) != 0:
+        raise ConfigError(
+            f"h: the unactuated row depends on the actuated coordinate {qa} (the term "
+            f"{_terms_with(hu, qa)[0]}), so z2' depends on z1 and no strict-feedback chain "
+            f"(eq. 8) exists; h[1] may depend on {qu} and the velocities only")
+    # (E) upright at rest is an equilibrium with u = 0
+    rest = {qa: 0, qu: 0, qad: 0, qud: 0}
+    for i, row in ((1, f"unactuated ({qu})"), (0, f"actuated ({qa})")):
+        v = sp.simplify(h[i].subs(rest))
+        if v != 0:
+            raise ConfigError(
+                f"{where_g}: the {row} row of h is {v} at upright at rest (q = 0, q' = 0), "
+                f"not 0: upright is not an equilibrium with u = 0"
+                + (f" (dV/d{q[i]} must vanish there)" if potential_in_h else ""))
+    # (C) the coupling that carries the input to q_u
+    if case == "flat-output" and sp.simplify(M[0, 1]) == 0:
+        raise ConfigError(f"M: m_au = 0: with a constant M and no inertia coupling the input "
+                          f"never reaches {qu} (the flat output z1 = {qu} + (m_au/m_uu) {qa} "
+                          f"does not depend on {qa})")
+
+
+def _derive(M, h, V, q, qd, params, input_vector, potential_in_h):
     """The SymPy work: (generated module, case, whether z1 has a closed form)."""
     sp = _sympy()
     qa, qu = q
@@ -766,6 +817,7 @@ def _derive(M, h, V, q, qd, params, input_vector):
     if B.shape != (2, 1) or sp.simplify(B[1]) != 0:
         raise ConfigError("input_vector: the input must act on the actuated coordinate only "
                           "(B = [b(q), 0])")
+    _check_class(M, h, V, q, qd, case, potential_in_h)
     # symbols as the generated code names them
     xa, xad, xu, xud, u, fd = sp.symbols("qa qad qu qud u fd", real=True)
     P = sp.symbols(" ".join(f"P{i}" for i in range(len(psyms))) + " _unused",
@@ -802,13 +854,10 @@ def _derive(M, h, V, q, qd, params, input_vector):
         exprs["nf_z4c"] = _function_source("nf_z4c", [xu, *P], [zero])
         exprs["nf_dz4c"] = _function_source("nf_dz4c", [xu, *P], [zero])
     else:
-        if sp.simplify(sp.diff(Vx, xa, xu)) != 0 or xa in sp.diff(Vx, xu).free_symbols:
-            raise ConfigError("V: with a constant M (shape variable q_a) the potential must "
-                              "not couple the coordinates (d^2 V / dq_a dq_u = 0)")
-        if qa in h.free_symbols or sp.simplify(hx[1] - sp.diff(Vx, xu)) != 0:
-            raise ConfigError("h: with a constant M the unactuated row of h must be dV/dq_u "
-                              "alone (no damping or velocity terms), or the flat output's "
-                              "chain is not exact")
+        if sp.simplify(hx[1] - sp.diff(Vx, xu)) != 0:  # condition F of _check_class
+            raise ConfigError(f"h: with a constant M the unactuated row of h must be "
+                              f"dV/d{qu} alone (no damping or velocity terms), or the flat "
+                              f"output's chain is not exact; it is {sp.simplify(h[1])}")
         ratio = Mx[0, 1] / Mx[1, 1]
         z3 = -sp.diff(Vx, xu) / Mx[1, 1]
         z4c = sp.diff(z3, xu)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import underact as ua
-from tests.conftest import run1
+from tests.conftest import ENGINE_PATHS, run1
 from underact.controllers import FiniteTimeController, LQRController
 from underact.disturbances.sine import SineDisturbance
 from underact.networks import RBFNetwork
@@ -23,12 +23,19 @@ def setup(qube, tuned):
     return qube, tuned, plants, x0, amp
 
 
-def test_batch_equals_loop_of_single_runs_bit_for_bit(setup):
+@pytest.mark.engine_path
+@pytest.mark.parametrize("lanes", ENGINE_PATHS)
+def test_batch_equals_loop_of_single_runs_bit_for_bit(setup, lanes):
+    """On one path a batch is a loop of single runs, bit for bit: on a lane path each run
+    alone fills a block with copies of itself."""
     nom, ctrl, plants, x0, amp = setup
     dists = [SineDisturbance(a, 2.0) for a in amp]
-    batch = ua.simulate(plants, ctrl, x0, t_final=1.5, disturbance=dists, save_every=50)
+    batch = ua.simulate(plants, ctrl, x0, t_final=1.5, disturbance=dists, save_every=50,
+                        lanes=lanes)
+    assert batch.info["lanes"] == lanes
     for i in range(len(plants)):
-        single = run1(plants[i], ctrl, x0[i], t_final=1.5, disturbance=dists[i], save_every=50)
+        single = run1(plants[i], ctrl, x0[i], t_final=1.5, disturbance=dists[i], save_every=50,
+                      lanes=lanes)
         b = batch.run(i)
         np.testing.assert_array_equal(b.x, single.x)
         np.testing.assert_array_equal(b.theta_hat, single.theta_hat)
@@ -50,7 +57,9 @@ def test_one_x0_serves_300_plants(qube, tuned):
         ua.simulate(plants, tuned, np.zeros((2, 4)), t_final=0.01)
 
 
-def test_per_run_designs_and_centres(setup, qube_entry):
+@pytest.mark.engine_path
+@pytest.mark.parametrize("lanes", ENGINE_PATHS)
+def test_per_run_designs_and_centres(setup, qube_entry, lanes):
     nom, _, plants, x0, _ = setup
     base = ua.preset_design("tuned", qube_entry)
     designs = [base.with_(beta=tuple(ua.gains_from_poles(p)))
@@ -59,9 +68,9 @@ def test_per_run_designs_and_centres(setup, qube_entry):
     # the same number of centres, other values: allowed in one batch
     designs.append(base.with_(rbf=RBFNetwork.grid(4, levels=(-2.0, 0.0, 2.0))))
     ctrls = [FiniteTimeController(d, nom) for d in designs]
-    batch = ua.simulate(plants, ctrls, x0, t_final=0.5)
+    batch = ua.simulate(plants, ctrls, x0, t_final=0.5, lanes=lanes)
     for i, c in enumerate(ctrls):
-        single = run1(plants[i], c, x0[i], t_final=0.5)
+        single = run1(plants[i], c, x0[i], t_final=0.5, lanes=lanes)
         assert batch["peak_abs_u"][i] == single.metrics.peak_abs_u
     assert len(set(batch["peak_abs_u"].tolist())) == 5
     with pytest.raises(ua.ConfigError, match="same state size"):

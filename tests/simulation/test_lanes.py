@@ -21,6 +21,9 @@ from underact.elements.zero_order_hold import ZeroOrderHold
 from underact.errors import ConfigError
 from underact.registry import random_plants
 from underact.simulation import lanes as L
+from underact.simulation.paths import CROSS_PATH, compare_across_paths
+
+pytestmark = pytest.mark.engine_path  # .ci/run runs this module under every path the CPU has
 
 needs_lanes = pytest.mark.skipif(not L.lane_support().available,
                                  reason=f"no lane path here: {L.lane_support().reason}")
@@ -72,14 +75,30 @@ def test_lanes_match_scalar_to_1e9_before_the_rk4_windows(bench_loop, qube_entry
 
 @needs_lanes
 def test_lanes_give_the_scalar_outcomes_over_the_whole_run(bench_loop):
+    """Through RK4's unstable windows: the same outcomes, and times within what round-off
+    alone does to the scalar path (x0 scaled by 1 +- 1e-15, 1 +- 3e-15), at least two steps;
+    every metric within the documented cross-path tolerances."""
     plants, ctrl, x0 = bench_loop
-    a = ua.simulate(plants, ctrl, x0, t_final=4.0, dt=1e-4, lanes=W)
-    b = ua.simulate(plants, ctrl, x0, t_final=4.0, dt=1e-4, lanes=1)
+    kw = dict(t_final=4.0, dt=1e-4)
+    a = ua.simulate(plants, ctrl, x0, lanes=W, **kw)
+    b = ua.simulate(plants, ctrl, x0, lanes=1, **kw)
     da, db = _compare(a, b, ("final_theta_hat_norm",), rtol=1e-3)
     assert list(da["settled"]) == list(db["settled"])
     assert da["settled"].sum() >= 3  # the comparison is about runs that settle
-    np.testing.assert_allclose(da["settling_time_s"], db["settling_time_s"], atol=1.5e-4)
-    np.testing.assert_allclose(da["divergence_time_s"], db["divergence_time_s"], atol=1.5e-4)
+    tol = 2 * kw["dt"]
+    for d in (1e-15, -1e-15, 3e-15, -3e-15):
+        dc = ua.simulate(plants, ctrl, x0 * (1 + d), lanes=1, **kw).to_pandas()
+        assert list(dc["settled"]) == list(db["settled"])
+        for c in ("settling_time_s", "divergence_time_s"):
+            diff = np.abs(dc[c] - db[c]).to_numpy()
+            tol = max(tol, float(np.nanmax(diff, initial=0.0)))
+    np.testing.assert_allclose(da["settling_time_s"], db["settling_time_s"], rtol=0, atol=tol)
+    np.testing.assert_allclose(da["divergence_time_s"], db["divergence_time_s"], rtol=0,
+                               atol=tol)
+    assert tol <= CROSS_PATH["time_steps"] * kw["dt"]  # the documented bound covers it
+    for i in range(len(plants)):
+        verdict = compare_across_paths(a.row(i), b.row(i), kw["dt"])
+        assert all(ok for ok, _ in verdict.values()), (i, verdict)
 
 
 @needs_lanes

@@ -24,10 +24,12 @@ equals an uninterrupted run's. ``pandas.read_parquet("DIR/runs")`` reads it all.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
 import os
+import socket
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +73,10 @@ class MonteCarloSpec:
     x0_spread: tuple = ()
     disturbance_range: tuple | None = None
     early_exit: bool = True
+    # the engine path of every chunk (runs per SIMD vector; 1 = scalar). None: this machine's
+    # automatic choice when the study starts, recorded in the manifest; a resume runs the
+    # recorded path, so every chunk of a study is computed alike (docs/numerics.md)
+    lanes: int | None = None
 
     def __post_init__(self) -> None:
         entry = plant_entry(self.plant)
@@ -99,6 +105,9 @@ class MonteCarloSpec:
         for v in self.x0_spread:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"x0-spread: each half-width must be finite and >= 0, got {v!r}")
+        if self.lanes is not None and (isinstance(self.lanes, bool) or self.lanes not in (1, 4, 8)):
+            raise ConfigError(f"lanes: must be 1 (scalar), 4 or 8 runs per vector, got "
+                              f"{self.lanes!r}")
         if self.disturbance_range is not None:
             r = self.disturbance_range
             if not (len(r) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v)
@@ -115,7 +124,7 @@ class MonteCarloSpec:
                 "chunk": self.chunk, "x0_spread": list(self.x0_spread),
                 "disturbance_range": (None if self.disturbance_range is None
                                       else list(self.disturbance_range)),
-                "early_exit": self.early_exit}
+                "early_exit": self.early_exit, "lanes": self.lanes}
 
     @classmethod
     def from_dict(cls, d: dict) -> MonteCarloSpec:
@@ -126,6 +135,7 @@ class MonteCarloSpec:
         d["x0_spread"] = tuple(d.get("x0_spread", ()))
         r = d.get("disturbance_range")
         d["disturbance_range"] = None if r is None else tuple(r)
+        d.setdefault("lanes", None)  # a manifest from before the path was recorded
         return cls(**d)
 
     @property
@@ -209,6 +219,49 @@ def _study_parts(spec_json: str):
     return spec, entry, nominal, ctrls, fields, level_factors
 
 
+def path_name(lanes: int) -> str:
+    """``scalar``, ``AVX2`` (4 runs per vector) or ``AVX-512`` (8)."""
+    return {1: "scalar", 4: "AVX2", 8: "AVX-512"}[int(lanes)]
+
+
+def _on_dask_worker() -> bool:
+    try:
+        from dask.distributed import get_worker
+
+        get_worker()
+        return True
+    except (ImportError, ValueError):
+        return False
+
+
+def check_study_path(spec: MonteCarloSpec, where: str = "this machine") -> None:
+    """A ConfigError, in one line naming ``--lanes``, where ``spec.lanes`` cannot run here."""
+    from ..simulation.lanes import lane_support
+
+    support = lane_support()
+    if support.error:
+        raise ConfigError(support.error)
+    here = (1,) + tuple(support.widths)
+    if spec.lanes is None or spec.lanes in here:
+        return
+    raise ConfigError(
+        f"--lanes: this study computes every chunk with {spec.lanes} runs per vector "
+        f"({path_name(spec.lanes)}), which {where} ({socket.gethostname()}) cannot run (it "
+        f"runs {', '.join(path_name(w) for w in here)}); resume it where that path runs, or "
+        f"start a new study with --lanes 4 (AVX2 and AVX-512 alike) or --lanes 1 (any CPU)")
+
+
+def resolve_lanes(spec: MonteCarloSpec, recorded: int | None) -> MonteCarloSpec:
+    """``spec`` with its engine path fixed: the one given, else the study's recorded one,
+    else this machine's automatic choice for a chunk (what ``simulate`` would pick)."""
+    from ..simulation.simulate import engine_width
+
+    if spec.lanes is not None:
+        return spec
+    lanes = recorded if recorded is not None else engine_width(None, min(spec.chunk, spec.runs))
+    return dataclasses.replace(spec, lanes=int(lanes))
+
+
 def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     """The rows of one chunk (level ``li``, controller ``ci``, chunk ``k``) as a DataFrame.
 
@@ -225,8 +278,10 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
             else rel * float(nominal.disturbance_scale))
     dists = [SineDisturbance(float(a), sc.omega) for a in amps]
     name, ctrl = spec.controllers[ci], ctrls[ci]
+    check_study_path(spec, "this worker" if _on_dask_worker() else "this machine")
     table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt,
-                     stop_on_settle=spec.early_exit, disturbance=dists, seeds=spec.seed)
+                     stop_on_settle=spec.early_exit, disturbance=dists, seeds=spec.seed,
+                     lanes=spec.lanes)
     df = table.to_pandas()
     df["run_id"] = ids
     df["spawn_key"] = ids
@@ -235,6 +290,9 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     df["controller"] = name
     df["scenario"] = spec.scenario
     df["version"] = __version__
+    df["engine_lanes"] = int(table.info["lanes"])  # the path that computed the chunk
+    df["engine_isa"] = path_name(int(table.info["lanes"]))
+    df["engine_host"] = socket.gethostname()
     for j, f in enumerate(fields):
         df[f"factor_{f}"] = factors[:, j]
     df["x0"] = [list(map(float, x)) for x in x0s]
@@ -242,6 +300,31 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     # the whole configuration of each run: `underact rerun` replays it exactly
     df["run_config"] = [json.dumps(c) for c in table.configs]
     return arrow_columns(df)  # one Arrow type per column in every chunk
+
+
+ENGINE_COLUMNS = ("engine_lanes", "engine_isa", "engine_host")
+
+
+def _chunk_record(df) -> dict:
+    """What the manifest keeps of a chunk: the path that computed it and where."""
+    if not set(ENGINE_COLUMNS) <= set(df.columns):  # a chunk from before paths were recorded
+        return {"lanes": None, "isa": "unrecorded", "host": None}
+    return {"lanes": int(df["engine_lanes"].iloc[0]), "isa": str(df["engine_isa"].iloc[0]),
+            "host": str(df["engine_host"].iloc[0])}
+
+
+def _engine_columns_of(path):
+    """The engine columns of one chunk file (those it has)."""
+    import pyarrow.parquet as pq
+
+    have = set(pq.read_schema(path).names)
+    return pq.read_table(path, columns=[c for c in ENGINE_COLUMNS if c in have]).to_pandas()
+
+
+def _write_json_atomic(obj, path: Path) -> None:
+    tmp = temporary_name(path)
+    tmp.write_text(json.dumps(obj, indent=2))
+    os.replace(tmp, path)
 
 
 def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) -> list[Path]:
@@ -253,25 +336,44 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
     address of a Dask distributed scheduler (or a ``dask.distributed.Client``); its workers
     compute the chunks and this process writes them.
     """
+    out = Path(out)
+    mpath = out / "manifest.json"
+    old = json.loads(mpath.read_text()) if mpath.exists() else None
+    old_spec = None
+    if old is not None and isinstance(old.get("spec"), dict):
+        old_spec = MonteCarloSpec.from_dict(old["spec"]).to_dict()
+    # the engine path: the study's recorded one on a resume, so every chunk is computed alike
+    spec = resolve_lanes(spec, old_spec.get("lanes") if old_spec else None)
+    if old_spec is not None and old_spec["lanes"] is None:  # recorded before paths were
+        old_spec["lanes"] = spec.lanes
     spec_json = json.dumps(spec.to_dict(), sort_keys=True)
     fields = _study_parts(spec_json)[4]  # builds every controller and draw: fails before any write
+    check_study_path(spec)
     client = connect(scheduler) if scheduler is not None else None
-    out = Path(out)
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
-                "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet"}
-    mpath = out / "manifest.json"
-    if mpath.exists():
-        old = json.loads(mpath.read_text())
-        old_spec = MonteCarloSpec.from_dict(old.get("spec", {})).to_dict() \
-            if isinstance(old.get("spec"), dict) else None
+                "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet",
+                "chunks": {}}
+    if old is not None:
+        if old_spec is not None and {**old_spec, "lanes": spec.lanes} == manifest["spec"]:
+            raise ConfigError(f"--lanes: the study in {out} computes every chunk with "
+                              f"{old_spec['lanes']} runs per vector ({path_name(old_spec['lanes'])}"
+                              f"); resume it without --lanes, or use a new folder")
         if old_spec != manifest["spec"]:
             raise ConfigError(f"--out: {out} holds another study ({mpath}); use a new folder")
+        manifest["chunks"] = dict(old.get("chunks", {}))
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    if not mpath.exists():  # atomic, like the chunks: a killed run never leaves half of it
-        tmp = mpath.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(manifest, indent=2))
-        os.replace(tmp, mpath)
+    for p in sorted(runs_dir.glob("part-*.parquet")):  # chunks whose record a kill cut off
+        if p.name not in manifest["chunks"]:
+            manifest["chunks"][p.name] = _chunk_record(_engine_columns_of(p))
+    _write_json_atomic(manifest, mpath)
+
+    def store(df, path):
+        """The chunk's file, then its path in the manifest (both written atomically)."""
+        write_parquet_atomic(df, path)
+        manifest["chunks"][path.name] = _chunk_record(df)
+        _write_json_atomic(manifest, mpath)
+
     chunks = spec.chunks()
     paths = [_chunk_path(runs_dir, li, ci, k) for li, ci, k in chunks]
     size = {c: min(spec.runs, (c[2] + 1) * spec.chunk) - c[2] * spec.chunk for c in chunks}
@@ -285,12 +387,12 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
 
     if client is None:
         for c, path in todo:
-            write_parquet_atomic(compute_chunk(spec_json, *c), path)
+            store(compute_chunk(spec_json, *c), path)
             if progress:
                 progress.advance(size[c], label(c))
     else:
         run_on_dask(client, spec_json, todo, progress=progress,
-                    sizes=size, label=label)
+                    sizes=size, label=label, store=store)
     if progress:
         progress.finish()
     return paths
@@ -349,14 +451,16 @@ def _dask_warm(spec_json, workers_per_host):
         _use_worker_share(workers_per_host)
         for ctrl in ctrls:
             simulate([nominal], ctrl, np.asarray(sc.x0, float)[None, :], t_final=2 * spec.dt,
-                     dt=spec.dt, stop_on_settle=True,
+                     dt=spec.dt, stop_on_settle=True, lanes=spec.lanes,
                      disturbance=[SineDisturbance(0.0, sc.omega)], seeds=spec.seed)
     return _time.perf_counter() - t0
 
 
-def run_on_dask(client, spec_json: str, todo, *, progress=None, sizes=None, label=None):
+def run_on_dask(client, spec_json: str, todo, *, progress=None, sizes=None, label=None,
+                store=write_parquet_atomic):
     """Compute the chunks ``todo`` ((chunk, path) pairs) on the client's workers and write
-    each as it arrives. Every worker is warmed up first (its compile paid once)."""
+    each as it arrives (``store(df, path)``). Every worker is warmed up first (its compile
+    paid once)."""
     from dask.distributed import as_completed
     from distributed.comm import get_address_host
 
@@ -380,7 +484,7 @@ def run_on_dask(client, spec_json: str, todo, *, progress=None, sizes=None, labe
     futures = [client.submit(_dask_chunk, spec_json, c, per_host, pure=False) for c, _ in todo]
     for fut in as_completed(futures):
         c, df = fut.result()
-        write_parquet_atomic(df, where[c])
+        store(df, where[c])
         fut.release()
         if progress:
             progress.advance(sizes[c] if sizes else len(df), label(c) if label else "")
@@ -515,8 +619,10 @@ METRIC_COLUMNS = ("settled", "settling_time_s", "diverged", "divergence_time_s",
 
 
 def rerun_row(out, run_id: int, *, controller: str | None = None,
-              level: float | None = None) -> tuple[dict, dict]:
-    """Run one stored row again from its own ``run_config``; (stored, re-run) metrics.
+              level: float | None = None) -> tuple[dict, dict, dict]:
+    """Run one stored row again from its own ``run_config``: (stored metrics, re-run metrics,
+    paths), ``paths`` holding the row's engine path (``stored``), the re-run's (``rerun``,
+    the row's own where this machine runs it) and ``dt``.
 
     ``controller`` and ``level`` select the row when the study has several; a choice that
     matches no row, or several, is a ConfigError listing what there is.
@@ -542,4 +648,6 @@ def rerun_row(out, run_id: int, *, controller: str | None = None,
     stored = {k: (None if isinstance(row[k], float) and math.isnan(row[k]) else row[k].item()
                   if hasattr(row[k], "item") else row[k]) for k in METRIC_COLUMNS}
     again = {k: res.metrics.get(k) for k in METRIC_COLUMNS}
-    return stored, again
+    cfg = json.loads(row["run_config"])
+    return stored, again, {"stored": cfg.get("lanes"), "rerun": res.config.get("lanes"),
+                           "dt": float(cfg["dt"])}

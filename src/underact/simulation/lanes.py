@@ -82,6 +82,8 @@ class LaneSupport:
     library: str = ""
     vector_math: tuple = ()  # the functions libmvec provides at this width
     widths: tuple = ()  # every lane width this machine runs (4 on AVX2, 4 and 8 on AVX-512)
+    error: str = ""  # UNDERACT_LANES asks for what cannot run here: every simulation says so
+    asked: bool = False  # the scalar path because UNDERACT_LANES asks for it (no warning)
 
     @property
     def available(self) -> bool:
@@ -106,9 +108,33 @@ def lane_support() -> LaneSupport:
         return _SUPPORT
 
 
+ENV_VALUES = {"": None, "auto": None, "1": 1, "0": 1, "off": 1, "scalar": 1, "4": 4, "8": 8}
+
+
 def _probe() -> LaneSupport:
-    if os.environ.get("UNDERACT_LANES", "").strip() in ("1", "0", "off", "scalar"):
-        return LaneSupport(1, "UNDERACT_LANES asks for the scalar path")
+    """What the CPU and libmvec run, narrowed by ``UNDERACT_LANES``: 1 (or ``scalar``)
+    forces the scalar path, 4 the 4-wide (AVX2) path also on an AVX-512 CPU, 8 demands the
+    8-wide one; a value this CPU cannot run makes every simulation an error, never a quiet
+    fallback to another path."""
+    env = os.environ.get("UNDERACT_LANES", "").strip().lower()
+    if env not in ENV_VALUES:
+        return LaneSupport(1, "UNDERACT_LANES is not valid", error=(
+            f"UNDERACT_LANES: must be 1 (or scalar), 4, 8 or auto, got {env!r}"))
+    want = ENV_VALUES[env]
+    if want == 1:
+        return LaneSupport(1, "UNDERACT_LANES asks for the scalar path", asked=True)
+    found = _probe_cpu()
+    if want is None or want in found.widths:
+        if want == 4 and found.width == 8:  # the AVX2 path on an AVX-512 CPU
+            return _probe_cpu(force_avx2=True)
+        return found
+    runs = ", ".join(map(str, found.widths)) if found.available else f"none ({found.reason})"
+    return LaneSupport(1, f"UNDERACT_LANES={want} cannot run here", error=(
+        f"UNDERACT_LANES: {want} runs per vector is not available on this CPU (lane widths "
+        f"here: {runs}); unset it or choose 1 (scalar)"))
+
+
+def _probe_cpu(force_avx2: bool = False) -> LaneSupport:
     if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
         return LaneSupport(1, f"no vector math library on {platform.system()} "
                               f"{platform.machine()} (the lane path needs glibc's libmvec "
@@ -116,14 +142,12 @@ def _probe() -> LaneSupport:
     import llvmlite.binding as llb
 
     feats = llb.get_host_cpu_features()
-    if feats.get("avx512f", False):
+    if feats.get("avx512f", False) and not force_avx2:
         isa, width = "e", 8
     elif feats.get("avx2", False) and feats.get("fma", False):
         isa, width = "d", 4
     else:
         return LaneSupport(1, "the CPU has neither AVX-512 nor AVX2 with FMA")
-    if os.environ.get("UNDERACT_LANES", "").strip() == "4" and width == 8:
-        isa, width = "d", 4
     path = ctypes.util.find_library("mvec") or "libmvec.so.1"
     try:
         lib = ctypes.CDLL(path)

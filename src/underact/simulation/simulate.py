@@ -26,7 +26,7 @@ from ..registry import plant_for
 from . import kernel as K
 from .table import RunTable
 
-__all__ = ["simulate", "RunInfo"]
+__all__ = ["simulate", "RunInfo", "engine_width"]
 
 
 @dataclass(frozen=True)
@@ -344,7 +344,7 @@ def simulate(
         K.run_blocks(kern.run_batch, (Xs, Ds, As, Ps, LAY, k0, k1, dt, int(save_every), ot, oX,
                                       ou, meta), len(Xs))
 
-    width = _lane_width(lanes, B)
+    width = engine_width(lanes, B)
     if width > 1:
         state = (X.copy(), D.copy(), ACC.copy())  # the start, for a rerun on the scalar path
         lk = K.build_lane_kernel(spec, width)
@@ -480,8 +480,9 @@ def simulate(
 _SAID: set = set()
 
 
-def _lane_width(lanes, B: int) -> int:
-    """Runs per vector for a batch of B runs: 1 is the scalar path."""
+def engine_width(lanes, B: int) -> int:
+    """The path a batch of B runs takes for ``lanes`` (None: automatic): runs per vector, 1
+    being the scalar path; a ConfigError where ``lanes`` cannot run here."""
     from .lanes import lane_support
 
     if lanes is not None and (isinstance(lanes, bool) or lanes not in (1, 4, 8)):
@@ -489,11 +490,13 @@ def _lane_width(lanes, B: int) -> int:
     if lanes == 1:
         return 1
     support = lane_support()
+    if support.error:
+        raise ConfigError(support.error)
     if not support.available:
         if lanes is not None:
             raise ConfigError(f"lanes: {lanes} runs per vector is not available here: "
                               f"{support.reason}")
-        if support.reason not in _SAID:
+        if support.reason not in _SAID and not support.asked:
             _SAID.add(support.reason)
             import warnings
 
