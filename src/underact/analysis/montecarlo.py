@@ -354,7 +354,8 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
                 "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet",
                 "chunks": {}}
     if old is not None:
-        if old_spec is not None and {**old_spec, "lanes": spec.lanes} == manifest["spec"]:
+        if old_spec is not None and old_spec["lanes"] != spec.lanes and \
+                {**old_spec, "lanes": spec.lanes} == manifest["spec"]:
             raise ConfigError(f"--lanes: the study in {out} computes every chunk with "
                               f"{old_spec['lanes']} runs per vector ({path_name(old_spec['lanes'])}"
                               f"); resume it without --lanes, or use a new folder")
