@@ -447,6 +447,7 @@ def _dask_warm(spec_json, workers_per_host):
 
     t0 = _time.perf_counter()
     spec, entry, nominal, ctrls, fields, _ = _study_parts(spec_json)
+    check_study_path(spec, "this worker")
     sc = entry.scenario(spec.scenario)
     with _CHUNK_LOCK:
         _use_worker_share(workers_per_host)
