@@ -767,7 +767,7 @@ def _check_class(M, h, V, q, qd, case: str, potential_in_h: bool) -> None:
     if bad and sp.simplify(sp.diff(dvu, qa)) != 0:
         raise ConfigError(
             f"V: the potential couples the coordinates: dV/d{qu} has the term {bad[0]}, which "
-            f"depends on the actuated coordinate {qa} (d^2V/d{qa}d{qu} = "
+            f"depends on the actuated coordinate {qa} (d^2V/(d{qa} d{qu}) = "
             f"{sp.simplify(sp.diff(V, qa, qu))}, not 0). The unactuated equation then depends "
             f"on {qa}, so z2' depends on z1 and no strict-feedback chain (eq. 8) exists; the "
             f"class needs V = V_a({qa}) + V_u({qu}) (gravity on the unactuated link only)")
@@ -786,6 +786,15 @@ def _check_class(M, h, V, q, qd, case: str, potential_in_h: bool) -> None:
                 f"{where_g}: the {row} row of h is {v} at upright at rest (q = 0, q' = 0), "
                 f"not 0: upright is not an equilibrium with u = 0"
                 + (f" (dV/d{q[i]} must vanish there)" if potential_in_h else ""))
+    # (G) gravity acts on the chain at upright: d z2'/d z3 = -(dh_u/dq_u)/m_au at rest is not
+    # 0 (else the linearisation at upright is not controllable, and no design of eq. 14 exists)
+    stiff = sp.simplify(sp.diff(h[1], qu).subs(rest))
+    if stiff == 0:
+        raise ConfigError(
+            f"{where_g}: d z2'/d z3 = 0 at the origin: gravity does not act on the chain at "
+            f"upright (d h_u/d{qu} = 0 at rest"
+            + (f", d^2V/d{qu}^2 = 0 there" if potential_in_h else "") + "), so the chain of "
+            f"eq. (8) is broken at its second link and the linearisation is not controllable")
     # (C) the coupling that carries the input to q_u
     if case == "flat-output" and sp.simplify(M[0, 1]) == 0:
         raise ConfigError(f"M: m_au = 0: with a constant M and no inertia coupling the input "
