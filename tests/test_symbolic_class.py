@@ -91,7 +91,8 @@ REFUSED = {
     # gravity must act on the chain at upright: d z2'/d z3 = 0 for a quartic potential
     "gravity at upright": (
         lambda: arm(-m2 * g * qu**4, "flat-top"),
-        r"V: d z2'/d z3 = 0 at the origin: gravity does not act on the chain at upright \(d h_u/dq_u = 0 at rest, d\^2V/dq_u\^2 = 0"),
+        r"V: d z2'/d z3 = 0 at the origin: gravity does not act on the chain at upright "
+        r"\(d h_u/dq_u = 0 at rest, d\^2V/dq_u\^2 = 0"),
     # (C) the coupling m_au vanishing at upright (no z1 there)
     "coupling at upright": (
         lambda: arm(V_LINK2, "uncoupled", M=sp.Matrix([[I1 + I2, I2 * sp.sin(qu)],

@@ -794,7 +794,7 @@ def _check_class(M, h, V, q, qd, case: str, potential_in_h: bool) -> None:
             f"{where_g}: d z2'/d z3 = 0 at the origin: gravity does not act on the chain at "
             f"upright (d h_u/d{qu} = 0 at rest"
             + (f", d^2V/d{qu}^2 = 0 there" if potential_in_h else "") + "), so the chain of "
-            f"eq. (8) is broken at its second link and the linearisation is not controllable")
+            "eq. (8) is broken at its second link and the linearisation is not controllable")
     # (C) the coupling that carries the input to q_u
     if case == "flat-output" and sp.simplify(M[0, 1]) == 0:
         raise ConfigError(f"M: m_au = 0: with a constant M and no inertia coupling the input "
