@@ -725,6 +725,7 @@ def _build(M, h, V, q, qd, *, params, name, input_vector, state_units, input_uni
     hit = _cached_derivation(key)
     if hit is not None:
         mod, case, closed = hit
+        _check_class(M, h, V, q, qd, case, potential_in_h)  # cheap; never skipped by a cache
         for s_, v in params.items():
             check_real("params ", str(s_), v)
     else:
