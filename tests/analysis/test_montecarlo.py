@@ -46,6 +46,7 @@ def test_draws_share_random_numbers_across_levels_and_chunks():
         draw_factors(f, range(200), level=0.9, seed=0, distribution="normal")
 
 
+@pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
 def test_same_seed_same_table_and_resume(tmp_path):
     spec = MonteCarloSpec(**SPEC)
     paths = run_montecarlo(spec, tmp_path / "a")
@@ -71,6 +72,7 @@ def read_runs_seed(out, seed):
     return read_runs(out)
 
 
+@pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
 def test_killed_study_resumes_without_duplicates(tmp_path):
     """A subprocess killed after its first chunks; the rerun completes it, and the table
     equals an uninterrupted run's with no duplicate rows."""
@@ -150,6 +152,7 @@ def test_cli_writes_summary_and_figure(tmp_path, capsys):
     assert len(df) == 2 * 2 * 8 and set(df["level"]) == {0.1, 0.3}
 
 
+@pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
 def test_a_row_reruns_from_its_own_config(tmp_path):
     """A row replayed by `underact rerun` in another process equals the stored metrics bit
     for bit, when the process that wrote the study loaded its kernel from the cache (the
@@ -173,6 +176,7 @@ def test_a_row_reruns_from_its_own_config(tmp_path):
     assert bad.returncode == 2 and "run ids 0..3" in bad.stderr
 
 
+@pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
 def test_dask_local_cluster_equals_local_run(tmp_path):
     """A real LocalCluster with two worker processes computes the same table, row for row,
     as the local run. Both load the kernel from the same warm cache (a subprocess compiles

@@ -14,6 +14,7 @@ def _run(args, env, cwd):
                           capture_output=True, text=True, check=True)
 
 
+@pytest.mark.engine_path
 def test_saved_run_and_its_reruns(tmp_path):
     env = {**os.environ, "UNDERACT_CACHE_DIR": str(tmp_path / "cache")}
     _run(["run", "near-upright", "--t-final", "3", "--out", str(tmp_path / "a")], env, tmp_path)
