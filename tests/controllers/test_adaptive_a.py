@@ -152,3 +152,8 @@ def test_forgetting_lets_a_pulse_fade(qube_entry, qube):
         ratios.append(float(np.asarray(t["final_a_hat_ratio"])[0]))
     assert abs(ratios[0] - 1.0) > 0.2  # the push is kept
     assert abs(ratios[1] - 1.0) < 1e-3
+    # a start away from a_nom (a_factor 1.2): forgetting returns the estimate to that start,
+    # b -> b(0) = prior (a_factor - 1), not to a_nom
+    c = FiniteTimeController(d.with_(a_forgetting=3.0, a_factor=1.2), qube, warn=False)
+    t = ua.simulate([qube], c, x0, disturbance=[push], t_final=12.0)
+    assert abs(float(np.asarray(t["final_a_hat_ratio"])[0]) - 1.2) < 1e-3
