@@ -14,6 +14,7 @@ import pytest
 from underact.simulation.lanes import lane_support
 
 pytestmark = [pytest.mark.engine_path,
+              pytest.mark.slow,  # 75 s of fresh processes: .ci/run runs it on each lane path
               pytest.mark.skipif(4 not in lane_support().widths,
                                  reason="needs the 4-wide lane path (AVX2) beside the scalar one")]
 
