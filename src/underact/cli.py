@@ -284,7 +284,9 @@ def cmd_list(args) -> int:
 
 
 def _lanes_arg(v: str) -> int:
-    if v not in ("1", "4", "8"):
+    from .simulation.lanes import LANE_WIDTHS
+
+    if v not in tuple(map(str, LANE_WIDTHS)):
         raise argparse.ArgumentTypeError(f"--lanes: must be 1 (scalar), 4 or 8, got {v!r}")
     return int(v)
 
@@ -480,7 +482,7 @@ def cmd_montecarlo(args) -> int:
         print(f"±{100 * p['level']:g} %: {p['a']} vs {p['b']}: {p['a_only']} runs only "
               f"{p['a']} settled, {p['b_only']} only {p['b']}; McNemar p = "
               f"{p['p_value']:.3g} ({verdict} at 5 %)")
-    from .analysis.montecarlo import path_name
+    from .simulation.lanes import path_name
 
     print(f"engine path of every chunk: {path_name(recorded['lanes'])} ({recorded['lanes']} "
           f"run{'s' if recorded['lanes'] > 1 else ''} per vector; recorded in manifest.json)")
@@ -600,7 +602,7 @@ def cmd_rerun(args) -> int:
               "re-run differs from the stored row (see docs/numerics.md: the process that "
               "compiled a kernel differs from later ones in the last bits)")
         return 0
-    from .analysis.montecarlo import path_name
+    from .simulation.lanes import path_name
     from .simulation.paths import compare_across_paths
 
     print(f"this machine cannot run the row's engine path ({path_name(paths['stored'])}, "

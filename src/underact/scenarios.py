@@ -123,12 +123,10 @@ def _scenario_parts(scenario, plant, controller, u_max, elements, t_final, dampi
 def _stored_lanes(cfg: dict):
     """The path a stored run took: its lane width (1: scalar), where this machine runs it
     (the same path reproduces the row bit for bit); else the automatic choice."""
-    w = cfg.get("lanes")
-    if w is None or w == 1:
-        return w
     from .simulation.lanes import lane_support
 
-    return w if w in lane_support().widths else None
+    w = cfg.get("lanes")
+    return w if w is None or lane_support().runs(w) else None
 
 
 def simulate_from_config(cfg: dict, *, progress: bool = False) -> SimulationResult:

@@ -41,6 +41,7 @@ from ..controllers.files import make_controller
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
 from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
+from ..simulation.lanes import LANE_WIDTHS, lane_support, path_name
 from ..simulation.simulate import simulate
 from .robust_study import ScenarioOutcome
 
@@ -105,7 +106,8 @@ class MonteCarloSpec:
         for v in self.x0_spread:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"x0-spread: each half-width must be finite and >= 0, got {v!r}")
-        if self.lanes is not None and (isinstance(self.lanes, bool) or self.lanes not in (1, 4, 8)):
+        if self.lanes is not None and (isinstance(self.lanes, bool) or
+                                       self.lanes not in LANE_WIDTHS):
             raise ConfigError(f"lanes: must be 1 (scalar), 4 or 8 runs per vector, got "
                               f"{self.lanes!r}")
         if self.disturbance_range is not None:
@@ -219,31 +221,14 @@ def _study_parts(spec_json: str):
     return spec, entry, nominal, ctrls, fields, level_factors
 
 
-def path_name(lanes: int) -> str:
-    """``scalar``, ``AVX2`` (4 runs per vector) or ``AVX-512`` (8)."""
-    return {1: "scalar", 4: "AVX2", 8: "AVX-512"}[int(lanes)]
-
-
-def _on_dask_worker() -> bool:
-    try:
-        from dask.distributed import get_worker
-
-        get_worker()
-        return True
-    except (ImportError, ValueError):
-        return False
-
-
 def check_study_path(spec: MonteCarloSpec, where: str = "this machine") -> None:
     """A ConfigError, in one line naming ``--lanes``, where ``spec.lanes`` cannot run here."""
-    from ..simulation.lanes import lane_support
-
     support = lane_support()
     if support.error:
         raise ConfigError(support.error)
-    here = (1,) + tuple(support.widths)
-    if spec.lanes is None or spec.lanes in here:
+    if spec.lanes is None or support.runs(spec.lanes):
         return
+    here = (1, *support.widths)
     raise ConfigError(
         f"--lanes: this study computes every chunk with {spec.lanes} runs per vector "
         f"({path_name(spec.lanes)}), which {where} ({socket.gethostname()}) cannot run (it "
@@ -278,7 +263,6 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
             else rel * float(nominal.disturbance_scale))
     dists = [SineDisturbance(float(a), sc.omega) for a in amps]
     name, ctrl = spec.controllers[ci], ctrls[ci]
-    check_study_path(spec, "this worker" if _on_dask_worker() else "this machine")
     table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt,
                      stop_on_settle=spec.early_exit, disturbance=dists, seeds=spec.seed,
                      lanes=spec.lanes)
@@ -364,16 +348,16 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
         manifest["chunks"] = dict(old.get("chunks", {}))
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    for p in sorted(runs_dir.glob("part-*.parquet")):  # chunks whose record a kill cut off
+    for p in sorted(runs_dir.glob("part-*.parquet")):  # chunks of a killed run: from their rows
         if p.name not in manifest["chunks"]:
             manifest["chunks"][p.name] = _chunk_record(_engine_columns_of(p))
     _write_json_atomic(manifest, mpath)
 
     def store(df, path):
-        """The chunk's file, then its path in the manifest (both written atomically)."""
+        """The chunk's file (atomically), and its path for the manifest: written once the
+        study ends, or recovered from the chunk's own rows by the resume of a killed one."""
         write_parquet_atomic(df, path)
         manifest["chunks"][path.name] = _chunk_record(df)
-        _write_json_atomic(manifest, mpath)
 
     chunks = spec.chunks()
     paths = [_chunk_path(runs_dir, li, ci, k) for li, ci, k in chunks]
@@ -394,6 +378,7 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
     else:
         run_on_dask(client, spec_json, todo, progress=progress,
                     sizes=size, label=label, store=store)
+    _write_json_atomic(manifest, mpath)
     if progress:
         progress.finish()
     return paths

@@ -72,6 +72,15 @@ class _MaskModel(models.PrimitiveModel):
         super().__init__(dmm, fe_type, ir.VectorType(ir.IntType(1), fe_type.width))
 
 
+PATH_NAMES = {1: "scalar", 4: "AVX2", 8: "AVX-512"}  # the engine paths, by runs per vector
+LANE_WIDTHS = tuple(PATH_NAMES)
+
+
+def path_name(lanes: int) -> str:
+    """``scalar``, ``AVX2`` (4 runs per vector) or ``AVX-512`` (8)."""
+    return PATH_NAMES[int(lanes)]
+
+
 @dataclass(frozen=True)
 class LaneSupport:
     """Whether the lane path runs here: ``width`` > 1 runs per vector, else ``reason``."""
@@ -89,6 +98,10 @@ class LaneSupport:
     def available(self) -> bool:
         """True where the lane path runs (a width above 1)."""
         return self.width > 1
+
+    def runs(self, lanes: int) -> bool:
+        """Whether this machine runs the path of ``lanes`` runs per vector (1: scalar)."""
+        return lanes == 1 or lanes in self.widths
 
 
 _SUPPORT: LaneSupport | None = None
@@ -159,9 +172,8 @@ def _probe_cpu(force_avx2: bool = False) -> LaneSupport:
         return LaneSupport(1, f"libmvec ({path}) lacks the {width}-wide "
                               f"{', '.join(missing)} (glibc older than 2.22?)")
     llb.load_library_permanently(path)  # the JIT resolves _ZGV* symbols from here
-    isa_name = "AVX-512" if isa == "e" else "AVX2"
     widths = (4, 8) if width == 8 else (4,)
-    return LaneSupport(width, "", isa=isa_name, library=path, vector_math=have, widths=widths)
+    return LaneSupport(width, "", isa=path_name(width), library=path, vector_math=have, widths=widths)
 
 
 def _vector_functions(width: int) -> tuple:

@@ -483,9 +483,9 @@ _SAID: set = set()
 def engine_width(lanes, B: int) -> int:
     """The path a batch of B runs takes for ``lanes`` (None: automatic): runs per vector, 1
     being the scalar path; a ConfigError where ``lanes`` cannot run here."""
-    from .lanes import lane_support
+    from .lanes import LANE_WIDTHS, lane_support
 
-    if lanes is not None and (isinstance(lanes, bool) or lanes not in (1, 4, 8)):
+    if lanes is not None and (isinstance(lanes, bool) or lanes not in LANE_WIDTHS):
         raise ConfigError(f"lanes: must be None (automatic), 1 (scalar), 4 or 8, got {lanes!r}")
     if lanes == 1:
         return 1
