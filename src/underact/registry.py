@@ -78,7 +78,9 @@ class PlantEntry:
     there (shown by ``underact list`` and the README). ``motor`` is the lab device's motor
     and amplifier (a :class:`~underact.elements.dc_motor.MotorParams`, None if unknown) and
     ``encoder_resolution`` its encoders' resolution for (q_a, q_u) in rad (or m) per
-    count, None if unknown: the hardware models of a realistic loop.
+    count, None if unknown: the hardware models of a realistic loop. ``rig_spread`` and
+    ``track_limit``: what the rig loop (:mod:`underact.loops`) draws per run and where the
+    actuated coordinate's travel ends.
     """
 
     name: str
@@ -105,6 +107,11 @@ class PlantEntry:
     # the `hardware` preset: the tuned design with these linear-analog poles, chosen under
     # the realistic loop (examples/hardware_sweep.py); None where none was chosen
     hardware_poles: tuple | None = None
+    # what differs between two units of the lab plant (underact.loops.RigRange, each with
+    # its source), drawn per run by the rig loop; and the end of travel of the actuated
+    # coordinate (m or rad from the centre), a failure on the rig; None where there is none
+    rig_spread: tuple = ()
+    track_limit: float | None = None
 
     def params(self, *, damping: bool = False, **options):
         """The nominal parameters (``make(damping, **options)``), with viscous damping if

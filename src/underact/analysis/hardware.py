@@ -23,17 +23,15 @@ voltage, the fraction of the run the amplifier clipped, and the chattering of u 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
 from ..controllers.files import make_controller
 from ..elements.dc_motor import DCMotor
 from ..elements.swing_up import scenario_elements
-from ..elements.zero_order_hold import ZeroOrderHold
 from ..errors import ConfigError
+from ..loops import RigLoop
 from ..registry import plant_entry
-from ..sensors.lab import LabSensors
 from ..simulation.simulate import simulate
 
 __all__ = ["RealisticLoop", "realistic_loop", "hardware_check", "PHYSICS", "BALANCE_TOL"]
@@ -47,8 +45,8 @@ class RealisticLoop:
     """The parts of a realistic loop for one plant entry (see the module docstring)."""
 
     true_plant: object  # parameters
-    sensor: LabSensors
-    hold: ZeroOrderHold
+    sensor: object  # underact.sensors.lab.LabSensors
+    hold: object  # underact.elements.zero_order_hold.ZeroOrderHold
     motor: DCMotor
 
     @property
@@ -60,23 +58,14 @@ class RealisticLoop:
 def realistic_loop(plant: str, *, rate: float = 500.0, delay: int = 0,
                    noise_std: tuple = (0.0, 0.0), velocity_bandwidth=(50.0, 100.0),
                    seed: int = 0, dt: float = 1e-4) -> RealisticLoop:
-    """The realistic loop of plant entry ``plant`` at sample rate ``rate`` (Hz)."""
+    """The realistic loop of plant entry ``plant`` at sample rate ``rate`` (Hz): the rig
+    loop's parts (:class:`underact.loops.RigLoop`) for its nominal unit, without the spread."""
     entry = plant_entry(plant)
-    if entry.motor is None or entry.encoder_resolution is None:
-        raise ConfigError(f"--plant: {plant} names no motor or encoders in its registry entry")
-    if not (math.isfinite(rate) and rate > 0):
-        raise ConfigError(f"--rate: must be finite and > 0 (Hz), got {rate!r}")
-    period = 1.0 / rate
-    steps = round(period / dt)
-    if steps < 1 or not math.isclose(steps * dt, period, rel_tol=1e-9):
-        raise ConfigError(f"--rate: the sample period 1/{rate:g} s must be a whole number of "
-                          f"integration steps dt = {dt:g} s")
-    kw = {"model": "rigid"} if "model" in entry.options else {}
-    true = entry.params(damping=True, **kw)
-    sensor = LabSensors(period=period, resolution=tuple(entry.encoder_resolution),
-                        velocity_bandwidth=tuple(velocity_bandwidth),
-                        noise_std=tuple(noise_std), seed=int(seed))
-    return RealisticLoop(true, sensor, ZeroOrderHold(period, delay=delay), DCMotor(entry.motor))
+    rig = RigLoop(rate=rate, delay=delay, noise_std=tuple(noise_std),
+                  velocity_bandwidth=tuple(velocity_bandwidth), spread=False)
+    rig.check_entry(entry)
+    return RealisticLoop(rig.true_nominal(entry), rig.sensor(entry, dt, int(seed)),
+                         rig.hold(dt), DCMotor(entry.motor))
 
 
 def _summarize(t, x, u, diverged, reason, t_div, loop: RealisticLoop, horizon: float,

@@ -40,6 +40,7 @@ from .._version import __version__
 from ..controllers.files import make_controller
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
+from ..loops import loop_from_dict, make_loop
 from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
 from ..simulation.lanes import LANE_WIDTHS, lane_support, path_name
 from ..simulation.simulate import simulate
@@ -78,10 +79,18 @@ class MonteCarloSpec:
     # automatic choice when the study starts, recorded in the manifest; a resume runs the
     # recorded path, so every chunk of a study is computed alike (docs/numerics.md)
     lanes: int | None = None
+    # the loop every run is in (underact.loops): "ideal", "rig", or a loop's to_dict();
+    # stored as its to_dict(), so the manifest names every option of the rig
+    loop: object = "ideal"
 
     def __post_init__(self) -> None:
         entry = plant_entry(self.plant)
         sc = entry.scenario(self.scenario)
+        lp = make_loop(self.loop) if isinstance(self.loop, str) else loop_from_dict(self.loop)
+        if lp.name == "rig":
+            lp.check_entry(entry)
+            lp.period(self.dt)
+        object.__setattr__(self, "loop", lp.to_dict())
         if not self.controllers:
             raise ConfigError("controller: give at least one controller")
         if not (isinstance(self.runs, int) and self.runs >= 1):
@@ -126,7 +135,7 @@ class MonteCarloSpec:
                 "chunk": self.chunk, "x0_spread": list(self.x0_spread),
                 "disturbance_range": (None if self.disturbance_range is None
                                       else list(self.disturbance_range)),
-                "early_exit": self.early_exit, "lanes": self.lanes}
+                "early_exit": self.early_exit, "lanes": self.lanes, "loop": dict(self.loop)}
 
     @classmethod
     def from_dict(cls, d: dict) -> MonteCarloSpec:
@@ -138,6 +147,7 @@ class MonteCarloSpec:
         r = d.get("disturbance_range")
         d["disturbance_range"] = None if r is None else tuple(r)
         d.setdefault("lanes", None)  # a manifest from before the path was recorded
+        d.setdefault("loop", "ideal")  # a manifest from before loops: the ideal loop
         return cls(**d)
 
     @property
@@ -257,13 +267,16 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     tf = spec.t_final if spec.t_final is not None else sc.t_final
     ids = np.arange(k * spec.chunk, min(spec.runs, (k + 1) * spec.chunk))
     factors = level_factors[li][ids]
-    plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True))) for f in factors]
+    loop = loop_from_dict(spec.loop)
+    lr = loop.runs(entry, nominal, [dict(zip(fields, f.tolist(), strict=True)) for f in factors],
+                   ids, seed=spec.seed, n_total=spec.runs, scenario=sc, t_final=tf, dt=spec.dt)
     x0s, rel = draw_extras(spec, ids, sc.x0)
     amps = (np.full(ids.size, sc.disturbance_amplitude(nominal)) if rel is None
             else rel * float(nominal.disturbance_scale))
     dists = [SineDisturbance(float(a), sc.omega) for a in amps]
     name, ctrl = spec.controllers[ci], ctrls[ci]
-    table = simulate(plants, ctrl, x0s, t_final=tf, dt=spec.dt,
+    table = simulate(lr.plants, ctrl, x0s, t_final=tf, dt=spec.dt, sensor=lr.sensors,
+                     elements=lr.elements, observers=lr.observers,
                      stop_on_settle=spec.early_exit, disturbance=dists, seeds=spec.seed,
                      lanes=spec.lanes)
     df = table.to_pandas()
@@ -273,6 +286,11 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     df["distribution"] = spec.distribution
     df["controller"] = name
     df["scenario"] = spec.scenario
+    df["loop"] = loop.name
+    df["success"] = df[loop.success].astype(bool)  # the loop's own criterion
+    df["outcome"] = outcomes(df, loop.success)
+    for key in (lr.draws[0] if lr.draws else {}):  # the rig's draw of each run
+        df[key] = [d[key] for d in lr.draws]
     df["version"] = __version__
     df["engine_lanes"] = int(table.info["lanes"])  # the path that computed the chunk
     df["engine_isa"] = path_name(int(table.info["lanes"]))
@@ -284,6 +302,17 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     # the whole configuration of each run: `underact rerun` replays it exactly
     df["run_config"] = [json.dumps(c) for c in table.configs]
     return arrow_columns(df)  # one Arrow type per column in every chunk
+
+
+def outcomes(df, success: str) -> list[str]:
+    """Each row's outcome in words: the loop's success (``settled``, ``balanced``),
+    ``diverged``, ``track limit`` (the rig's end of travel), or ``not <success>`` (a limit
+    cycle, a slow tail, a pendulum off upright at the end)."""
+    hit = df["track_limit_hit"].to_numpy(bool) if "track_limit_hit" in df else \
+        np.zeros(len(df), bool)
+    return [success if ok else "diverged" if dv else "track limit" if th else f"not {success}"
+            for ok, dv, th in zip(df[success].to_numpy(bool), df["diverged"].to_numpy(bool),
+                                  hit, strict=True)]
 
 
 ENGINE_COLUMNS = ("engine_lanes", "engine_isa", "engine_host")
@@ -335,7 +364,8 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
     check_study_path(spec)
     client = connect(scheduler) if scheduler is not None else None
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
-                "success": "settled within the horizon", "layout": "runs/part-l*-c*-*.parquet",
+                "success": loop_from_dict(spec.loop).describe(),
+                "layout": "runs/part-l*-c*-*.parquet",
                 "chunks": {}}
     if old is not None:
         if old_spec is not None and old_spec["lanes"] != spec.lanes and \
@@ -436,9 +466,13 @@ def _dask_warm(spec_json, workers_per_host):
     sc = entry.scenario(spec.scenario)
     with _CHUNK_LOCK:
         _use_worker_share(workers_per_host)
-        for ctrl in ctrls:
-            simulate([nominal], ctrl, np.asarray(sc.x0, float)[None, :], t_final=2 * spec.dt,
-                     dt=spec.dt, stop_on_settle=True, lanes=spec.lanes,
+        lr = loop_from_dict(spec.loop).runs(entry, nominal, [{}], [0], seed=spec.seed,
+                                            n_total=spec.runs, scenario=sc,
+                                            t_final=2 * spec.dt, dt=spec.dt)
+        for ctrl in ctrls:  # the study's own kernel: its loop's sensor, elements, observers
+            simulate(lr.plants, ctrl, np.asarray(sc.x0, float)[None, :], t_final=2 * spec.dt,
+                     dt=spec.dt, stop_on_settle=True, lanes=spec.lanes, sensor=lr.sensors,
+                     elements=lr.elements, observers=lr.observers,
                      disturbance=[SineDisturbance(0.0, sc.omega)], seeds=spec.seed)
     return _time.perf_counter() - t0
 
@@ -486,6 +520,12 @@ def read_runs(out):
         drop=True)
 
 
+def pos_name(df) -> str:
+    """The unactuated position's name (the last ``balance_residual_*`` column's state)."""
+    cols = [c for c in df.columns if c.startswith("balance_residual_")]
+    return cols[-1][len("balance_residual_"):] if cols else ""
+
+
 def summarize(df, order=None) -> list[dict]:
     """Per (level, controller): success with its Wilson 95 % interval, diverged and neither
     counts, settling-time and peak-|u| quantiles (of the runs that settled / did not
@@ -496,8 +536,9 @@ def summarize(df, order=None) -> list[dict]:
     keys = sorted(groups, key=lambda k: (k[0], names.index(k[1])))
     for level, name in keys:
         g = groups[(level, name)]
+        crit = "success" if "success" in g else "settled"  # a study from before loops
         o = ScenarioOutcome(scenario=str(g["scenario"].iloc[0]) if "scenario" in g else "",
-                            settled=g["settled"].to_numpy(bool),
+                            settled=g[crit].to_numpy(bool),
                             diverged=g["diverged"].to_numpy(bool),
                             settling_time_s=g["settling_time_s"].to_numpy(float),
                             peak_abs_u=g["peak_abs_u"].to_numpy(float))
@@ -506,8 +547,20 @@ def summarize(df, order=None) -> list[dict]:
         def measured(v: float):
             return None if math.isnan(v) else v
 
-        out.append({"level": float(level), "controller": name, "runs": o.n,
-                    "settled": o.n_settled, "diverged": o.n_diverged, "neither": o.n_neither,
+        loop = str(g["loop"].iloc[0]) if "loop" in g else "ideal"
+        extra = {}
+        if "balance_residual_" + pos_name(g) in g:  # the rig: the pendulum at the end
+            res = g.loc[g["success"], "balance_residual_" + pos_name(g)].to_numpy(float)
+            extra["residual_q_u"] = {"median": float(np.median(res)) if res.size else None,
+                                     "p95": float(np.quantile(res, 0.95)) if res.size
+                                     else None}
+            extra["saturated_fraction_median"] = float(g["saturated_fraction"].median())
+            extra["track_limit"] = int(g["track_limit_hit"].sum()) \
+                if "track_limit_hit" in g else 0
+        out.append({"level": float(level), "controller": name, "runs": o.n, "loop": loop,
+                    "success": "balanced" if loop == "rig" else "settled",
+                    "succeeded": o.n_settled, "settled": int(g["settled"].sum()),
+                    "diverged": o.n_diverged, "neither": o.n_neither, **extra,
                     "success_rate": o.success_rate, "wilson_low": lo, "wilson_high": hi,
                     "settling_time_s": {"p10": measured(o.settling_time_quantile(0.1)),
                                         "median": measured(o.settling_time_quantile(0.5)),
@@ -521,14 +574,16 @@ def summarize(df, order=None) -> list[dict]:
 def paired_comparison(df, a: str, b: str, level: float) -> dict:
     """McNemar's exact test of success, controller ``a`` against ``b``, on the same draws.
 
-    Only the discordant pairs count: ``a_only`` runs that a settled and b did not, ``b_only``
+    Success is the study's loop's (``settled`` or ``balanced``). Only the discordant pairs
+    count: ``a_only`` runs where a succeeded and b did not, ``b_only``
     the reverse; under equal success rates each discordant pair is a fair coin
     (scipy's exact binomial test, two-sided).
     """
     from scipy.stats import binomtest
 
-    ga = df[(df["level"] == level) & (df["controller"] == a)].set_index("run_id")["settled"]
-    gb = df[(df["level"] == level) & (df["controller"] == b)].set_index("run_id")["settled"]
+    crit = "success" if "success" in df else "settled"  # the loop's own criterion
+    ga = df[(df["level"] == level) & (df["controller"] == a)].set_index("run_id")[crit]
+    gb = df[(df["level"] == level) & (df["controller"] == b)].set_index("run_id")[crit]
     ga, gb = ga.align(gb, join="inner")
     a_only = int((ga & ~gb).sum())
     b_only = int((~ga & gb).sum())

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..elements.dc_motor import MotorParams
 from ..errors import ConfigError
+from ..loops import RigRange
 from ..parts import Hooks, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
 from .base import ManipulatorPlant, fields_dict, perturbed_copy
@@ -333,12 +334,44 @@ SCENARIOS = {
                  "amplitude)", PAPER_X0, perturbation=_PAPER1, disturbance_abs=1.0),
         Scenario("near-upright", "uncertain plant, phi(0) = 0.2 rad (the robust case)",
                  (0.0, 0.0, 0.2, 0.0), perturbation=_PAPER1),
+        Scenario("tilted", "uncertain plant, at rest with phi(0) = 0.5 rad (a start LQR rarely "
+                 "catches within the amplifier's limit)", (0.0, 0.0, 0.5, 0.0),
+                 perturbation=_PAPER1),
         Scenario("swing-up", "nominal plant hanging at rest (phi = pi): energy swing-up, "
                  "then the controller catches it", (0.0, 0.0, math.pi, 0.0), swing_up=True),
     )
 }
 
 register_params_type(RotaryPendulumParams, RotaryPendulum)
+
+# what differs between two units of a motor-driven lab plant (the rig loop's spread)
+_RM = RigRange("motor", "Rm", 0.9, 1.25, source="a +-10 % winding tolerance, and copper's "
+               "+0.39 %/K for a winding up to 40 K above 20 C: an engineering estimate, no "
+               "unit's spread is published")
+_KT = RigRange("motor", "kt", 0.9, 1.1, source="+-10 % on the torque and back-EMF constant "
+               "(one constant in SI units): an engineering estimate")
+QUBE_RIG_SPREAD = (
+    _RM, _KT,
+    RigRange("plant", "Dr", 5e-6, 1.5e-3, mode="value", law="log-uniform",
+             source="arm damping, N m s/rad: 5e-6 identified on a real QUBE-Servo 2 "
+                    "(SimuRLacra), 2.7e-4 (gym_brt), 1.5e-3 (Quanser's qube2_rotpen_param.m)"),
+    RigRange("plant", "Dp", 1e-6, 5e-5, mode="value", law="log-uniform",
+             source="pendulum damping, N m s/rad: 1e-6 identified (SimuRLacra), 5e-5 "
+                    "(gym_brt); Quanser's 5e-4 would stop the free swing in 0.53 s"),
+    RigRange("plant", "I", 0.25, 1.0, law="log-uniform",
+             source="the arm's inertia about the motor axis: Quanser's own file gives "
+                    "mr L^2/12 (a quarter of the uniform rod's mr L^2/3, the nominal here; "
+                    "docs/model.md)"),
+)
+ROTPEN_RIG_SPREAD = (
+    _RM, _KT,
+    RigRange("plant", "Dr", 0.5, 2.0, law="log-uniform",
+             source="arm damping Br = 0.0024 (SRV02 / ROTPEN manual) within a factor 2: an "
+                    "estimate, no second identification is published"),
+    RigRange("plant", "Dp", 0.5, 2.0, law="log-uniform",
+             source="pendulum damping Bp = 0.0024 (same manual) within a factor 2: an "
+                    "estimate"),
+)
 
 # the uncertainty set the default design of the QUBE was tuned for (docs/robustness.md)
 ROBUST_SET_QUBE = {"spread": 0.2,
@@ -369,6 +402,7 @@ register_plant(PlantEntry(
     # near upright under the realistic loop at 500 Hz, and the nominal plant after the
     # swing-up (24/40 sampled plants from hanging); the tuned gains balance none
     hardware_poles=tuple(-1.5 * 3.0**k for k in (3, 2, 1, 0)),
+    rig_spread=QUBE_RIG_SPREAD,
     source="Quanser qube2_rotpen_param.m and the QUBE-Servo 2 user manual"))
 register_plant(PlantEntry(
     name="rotpen", description="Quanser SRV02 + ROTPEN rotary pendulum",
@@ -395,4 +429,5 @@ register_plant(PlantEntry(
     encoder_resolution=(2 * math.pi / 4096, 2 * math.pi / 4096),
     # `python examples/hardware_sweep.py --plant rotpen`: 40/40 under the realistic loop
     hardware_poles=tuple(-1.0 * 3.0**k for k in (3, 2, 1, 0)),
+    rig_spread=ROTPEN_RIG_SPREAD,
     source="Quanser SRV02 / ROTPEN user manual"))

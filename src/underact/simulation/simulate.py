@@ -118,8 +118,10 @@ def simulate(
         brings its elements.
     x0 : array (n,) or (B, n)
         Initial plant states.
-    elements : tuple of elements
-        Loop elements after the controller's own, for every run (e.g. a zero-order hold).
+    elements : tuple of elements, or a list of such tuples (one per run)
+        Loop elements after the controller's own (e.g. a zero-order hold): one tuple for
+        every run, or a list of B tuples, one per run (the same types in the same order;
+        their parameters may differ, e.g. each run's own motor).
     sensor : sensor part or list, optional
         What the controller sees instead of the true state (e.g.
         :class:`~underact.sensors.lab.LabSensors`: sampled, quantized, noisy positions and
@@ -180,7 +182,10 @@ def simulate(
         x0 = np.asarray(x0, dtype=np.float64)
     except (TypeError, ValueError):
         raise ConfigError("x0: expected numbers") from None
-    sizes = {len(plants), len(ctrls), len(dists), 1 if x0.ndim == 1 else x0.shape[0]}
+    per_run_elements = isinstance(elements, list) and bool(elements) and all(
+        isinstance(e, (list, tuple)) for e in elements)
+    sizes = {len(plants), len(ctrls), len(dists), 1 if x0.ndim == 1 else x0.shape[0],
+             len(elements) if per_run_elements else 1}
     B = max(sizes)
     plants = [plant_for(p) for p in _broadcast("plant", plants, B)]
     plant_cls = _same_type("plant", plants)
@@ -202,12 +207,14 @@ def simulate(
     closed = ctrls[0] is not None
     if any((c is None) != (not closed) for c in ctrls):
         raise ConfigError("controller: a batch cannot mix runs with and without a controller")
+    run_elems = ([tuple(e) for e in _broadcast("elements", elements, B)] if per_run_elements
+                 else [tuple(elements)] * B)
     elems_per_run = []
     inner = []
-    for c in ctrls:
+    for c, extra in zip(ctrls, run_elems, strict=True):
         base, own = unwrap(c) if closed else (None, ())
         inner.append(base)
-        elems_per_run.append(tuple(own) + tuple(elements))
+        elems_per_run.append(tuple(own) + extra)
     e_types = {tuple(type(e) for e in es) for es in elems_per_run}
     if len(e_types) != 1:
         raise ConfigError("elements: every run of a batch must have the same loop elements "

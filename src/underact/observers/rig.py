@@ -1,0 +1,135 @@
+"""What a rig's loop can meet: ``balanced`` (the pendulum held near upright at the end of the
+run) and a track limit (the travel of a cart or an arm, a failure where it is reached).
+
+==================  ==========================================================================
+observer            columns
+==================  ==========================================================================
+Balanced            ``balanced``: the run reached its horizon without diverging or stopping
+                    and the unactuated position stayed within ``tol`` of upright over the last
+                    ``window`` seconds; ``balance_residual_<state>``: max |position| over that
+                    window, for every position (NaN for a run that did not reach the horizon)
+TrackLimit          ``track_limit_hit``, ``track_limit_time_s``: the first time |q_index|
+                    exceeded ``limit``; the run stops there (a failure: it is not balanced)
+==================  ==========================================================================
+
+``settled`` (every position within 1e-3 for a second) is the ideal loop's success; on a rig
+an encoder count alone is 3e-3 rad (QUBE-Servo 2), so a rig is judged by ``balanced``,
+like ``underact hardware-check``: the final-state tolerance of the DFKI double-pendulum
+benchmark's criteria (Wiebe et al., RealAIGym, 2023) for the same reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..parts import Hooks, check_real, hook
+from ..registry import register_kind
+from .standard import ObserverBase
+
+__all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW"]
+
+NAN = math.nan
+BALANCE_TOL = 0.05  # rad, about 3 degrees
+BALANCE_WINDOW = 1.0  # s
+
+
+@hook
+def _bal_start(acc, p, t, X, u, u_cmd, flag):
+    for j in range(int(p[1])):
+        acc[j] = 0.0
+
+
+@hook
+def _bal_update(acc, p, t, dt, X, u, u_cmd, flag):
+    if t >= p[0]:  # p[0]: start of the window
+        for j in range(int(p[1])):
+            v = abs(X[int(p[2 + j])])
+            if v > acc[j]:
+                acc[j] = v
+    return False
+
+
+@register_kind
+@dataclass(frozen=True)
+class Balanced(ObserverBase):
+    """Held within ``tol`` of upright over the last ``window`` seconds (the last position
+    coordinate is the unactuated one: the pendulum of every built-in plant)."""
+
+    tol: float = BALANCE_TOL  # rad
+    window: float = BALANCE_WINDOW  # s
+    hooks = Hooks({"start": _bal_start, "update": _bal_update})
+    kind = "balanced"
+
+    def __post_init__(self) -> None:
+        check_real("", "balance_tol", self.tol, lo=0.0, lo_open=True)
+        check_real("", "balance_window", self.window, lo=0.0, lo_open=True)
+
+    def packed(self, ctx) -> np.ndarray:
+        """[start of the window t_final - window (s), number of positions, their indices]."""
+        idx = ctx.position_indices
+        return np.array([ctx.t_final - self.window, len(idx), *idx], dtype=np.float64)
+
+    def initial(self, ctx) -> np.ndarray:
+        """One running max |q| per position over the window, from 0."""
+        return np.zeros(len(ctx.position_indices))
+
+    def columns(self, acc, run) -> dict:
+        """``balanced`` and ``balance_residual_<state>`` (see the module docstring)."""
+        names = [run.state_names[i] for i in run.position_indices]
+        whole = (not run.diverged) and (not run.stopped_early) \
+            and run.t_reached >= run.t_end - 0.5 * run.dt
+        out = {f"balance_residual_{n}": float(a) if whole else NAN
+               for n, a in zip(names, acc, strict=True)}
+        out["balanced"] = bool(whole and acc[len(names) - 1] < self.tol)
+        return out
+
+
+@hook
+def _track_start(acc, p, t, X, u, u_cmd, flag):
+    acc[0] = -1.0
+    if abs(X[int(p[1])]) > p[0]:
+        acc[0] = t
+
+
+@hook
+def _track_update(acc, p, t, dt, X, u, u_cmd, flag):
+    if abs(X[int(p[1])]) > p[0]:  # p[0]: the limit, p[1]: the coordinate's index in X
+        if acc[0] < 0.0:
+            acc[0] = t
+        return True
+    return False
+
+
+@register_kind
+@dataclass(frozen=True)
+class TrackLimit(ObserverBase):
+    """The end of travel of coordinate ``index`` at ``+-limit`` (m or rad): the run stops the
+    first time |q| exceeds it (e.g. the IP02 cart's track, +-0.3 m from its centre)."""
+
+    limit: float
+    index: int = 0
+    hooks = Hooks({"start": _track_start, "update": _track_update})
+    kind = "track-limit"
+
+    def __post_init__(self) -> None:
+        check_real("", "track_limit", self.limit, lo=0.0, lo_open=True)
+        if isinstance(self.index, bool) or not isinstance(self.index, (int, np.integer)) \
+                or self.index < 0:
+            raise ConfigError(f"track_limit index: must be an integer >= 0, got {self.index!r}")
+
+    def packed(self, ctx) -> np.ndarray:
+        """[limit, index]."""
+        return np.array([self.limit, float(self.index)])
+
+    def initial(self, ctx) -> np.ndarray:
+        """[first time past the limit], -1 while there is none."""
+        return np.array([-1.0])
+
+    def columns(self, acc, run) -> dict:
+        """``track_limit_hit`` and ``track_limit_time_s`` (NaN if never)."""
+        hit = bool(acc[0] >= 0.0)
+        return {"track_limit_hit": hit, "track_limit_time_s": float(acc[0]) if hit else NAN}
