@@ -198,7 +198,8 @@ def cmd_run(args) -> int:
         given = [opt for opt, set_ in (
             ("SCENARIO", args.scenario is not None), ("--plant", args.plant != "qube-servo-2"),
             ("--dt", args.dt != 1e-4), ("--t-final", args.t_final is not None),
-            ("--controller", args.controller != "tuned"), ("--u-max", args.u_max is not None),
+            ("--controller", args.controller is not None), ("--u-max", args.u_max is not None),
+            ("--loop", args.loop != "ideal"),
             ("--damping", args.damping), ("--model", args.model is not None),
             ("--literal-disturbance", args.literal_disturbance),
             ("--physics", args.physics != "underact")) if set_]
@@ -224,18 +225,41 @@ def cmd_run(args) -> int:
     else:
         if args.scenario is None:
             raise UnderactError("run: give a SCENARIO or --config FILE")
-        plant_entry(args.plant).scenario(args.scenario)
+        from .controllers.presets import default_controller
+
+        entry = plant_entry(args.plant)
+        entry.scenario(args.scenario)
+        loop = _loop_from_args(args, spread=False)
+        if loop.name == "rig":
+            loop.check_entry(entry)
+            for opt, bad in (("--physics mujoco", args.physics == "mujoco"),
+                             ("--damping", args.damping), ("--model", args.model is not None),
+                             ("--u-max", args.u_max is not None)):
+                if bad:
+                    raise UnderactError(f"{opt}: not with --loop rig (the rig's plant is the "
+                                        f"damped rigid body and its amplifier the limit; "
+                                        f"'underact hardware-check --physics mujoco' runs the "
+                                        f"rig on MuJoCo)")
+        args.controller = args.controller or default_controller(entry, loop.name)
         _check_controllers([args.controller], args.plant)
         if args.physics == "mujoco":
             return _run_on_mujoco(args)
         res = run_scenario(args.scenario, plant=args.plant, controller=args.controller,
                            dt=args.dt, t_final=args.t_final, damping=args.damping,
                            model=args.model, progress=_progress(args),
-                           literal_disturbance=args.literal_disturbance, u_max=args.u_max)
+                           literal_disturbance=args.literal_disturbance, u_max=args.u_max,
+                           loop=loop)
         name = f"{args.scenario}_{res.config['controller_name']}"
     row = {"scenario": res.config.get("scenario"), "controller": res.config.get(
         "controller_name"), **res.summary()}
     print(format_table([row]))
+    if (res.config.get("loop") or {}).get("name") == "rig":
+        m = res.metrics
+        res_u = [v for k, v in m.items() if k.startswith("balance_residual_")]
+        print(f"rig loop, the nominal unit: balanced = {m.get('balanced')} (|q_u| < 0.05 rad "
+              f"over the last second; max |q_u| there {_fmt(res_u[-1] if res_u else None, '.3g')}"
+              f" rad), amplifier clipped {100 * (m.get('saturated_fraction') or 0):.1f} % of "
+              f"the time")
     m = res.metrics
     if m.saturated_fraction:
         print(f"saturated {100 * m.saturated_fraction:.1f} % of the time")
@@ -272,6 +296,17 @@ def cmd_list(args) -> int:
                    else f"a_factor {e.tuned_a_factor:g}")
             print(f"      default 'tuned': {est}; made for +-{100 * d['spread']:g} % on every "
                   f"uncertain parameter ({d.get('how', '')})")
+        from .controllers.presets import default_controller
+
+        rig_ok = e.motor is not None and e.encoder_resolution is not None
+        print(f"      default design: '{default_controller(e, 'ideal')}' in --loop ideal"
+              + (f", '{default_controller(e, 'rig')}' in --loop rig" if rig_ok
+                 else " (no rig loop: the entry names no motor or encoders)"))
+        if rig_ok and args.loop == "rig":
+            for r in e.rig_spread:
+                print(f"      rig spread: {r.describe()}")
+            if e.track_limit is not None:
+                print(f"      rig track limit: +-{e.track_limit:g} (a failure)")
         for sc in e.scenarios.values():
             print(f"      {sc.name:18s} {sc.description}")
     print("controllers (--controller, or a .toml design file):")
@@ -281,6 +316,50 @@ def cmd_list(args) -> int:
     for name in shown + [n for n in controller_names() if n not in shown]:
         print(f"  {name:16s} {controller_entry(name).description}")
     return 0
+
+
+def _add_loop_options(sp, *, spread: bool) -> None:
+    """``--loop`` and the rig's options (``--rate``, ``--delay``, ``--sensor-noise`` and,
+    for a study over sampled plants, ``--no-rig-spread``)."""
+    from .loops import LOOP_NAMES
+
+    sp.add_argument("--loop", choices=LOOP_NAMES, default="ideal",
+                    help="ideal: exact state, unlimited input, success = settled; rig: the "
+                         "plant's lab loop (encoders, filtered velocities, a sampled "
+                         "controller, the motor and its amplifier, damping), success = "
+                         "balanced (default: %(default)s)")
+    sp.add_argument("--rate", type=_positive_float("--rate"), default=500.0,
+                    help="--loop rig: sample rate, Hz (default: %(default)g)")
+    sp.add_argument("--delay", type=int, choices=(0, 1), default=0,
+                    help="--loop rig: samples of computation delay (default: %(default)s)")
+    sp.add_argument("--sensor-noise", nargs=2, type=_number_arg(
+        "--sensor-noise", float, lambda v: math.isfinite(v) and v >= 0, "finite and >= 0"),
+        default=(0.0, 0.0), metavar=("STD_A", "STD_U"),
+        help="--loop rig: Gaussian noise on the actuated and unactuated readings (rad or m; "
+             "default 0 0: encoders alone)")
+    if spread:
+        sp.add_argument("--no-rig-spread", action="store_true",
+                        help="--loop rig: every run on the rig's nominal motor and damping "
+                             "(default: each run draws the rig's spread, 'underact list "
+                             "--loop rig')")
+
+
+def _loop_from_args(args, *, spread: bool = True):
+    """The loop the options name; the rig's options with ``--loop ideal`` are an error."""
+    from .loops import make_loop
+
+    if args.loop == "ideal":
+        given = [o for o, v in (("--rate", args.rate != 500.0), ("--delay", args.delay != 0),
+                                ("--sensor-noise", any(args.sensor_noise)),
+                                ("--no-rig-spread", getattr(args, "no_rig_spread", False)))
+                 if v]
+        if given:
+            raise UnderactError(f"{', '.join(given)}: options of --loop rig; the ideal loop "
+                                f"has none")
+        return make_loop("ideal")
+    return make_loop("rig", rate=args.rate, delay=args.delay,
+                     noise_std=tuple(args.sensor_noise),
+                     spread=spread and not getattr(args, "no_rig_spread", False))
 
 
 def _lanes_arg(v: str) -> int:
@@ -443,15 +522,19 @@ def cmd_montecarlo(args) -> int:
         run_montecarlo,
         summarize,
     )
+    from .controllers.presets import default_controller
     from .jsonsafe import dumps
 
+    loop = _loop_from_args(args)
     spec = MonteCarloSpec(plant=args.plant, scenario=args.scenario,
-                          controllers=tuple(args.controller or ["tuned", "lqr"]),
+                          controllers=tuple(args.controller or [
+                              default_controller(plant_entry(args.plant), loop.name), "lqr"]),
                           runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
                           chunk=args.chunk, x0_spread=tuple(args.x0_spread or ()),
                           disturbance_range=args.disturbance,
-                          early_exit=not args.no_early_exit, lanes=args.lanes)
+                          early_exit=not args.no_early_exit, lanes=args.lanes,
+                          loop=loop.to_dict())
     _check_controllers(spec.controllers, args.plant)
     from .progress import RunProgress
 
@@ -470,17 +553,25 @@ def cmd_montecarlo(args) -> int:
                                              "wall_s": wall}, indent=2))
     plot_study(df, summary, out / "montecarlo.png",
                input_unit=plant_entry(args.plant).plant_class.input_unit)
+    crit = loop.success
+    rig = loop.name == "rig"  # "neither" on a rig: the track limit or off upright at the end
     rows = [[f"±{100 * s['level']:g} %", s["controller"],
-             f"{s['settled']}/{s['runs']} ({100 * s['wilson_low']:.1f}-"
+             f"{s['succeeded']}/{s['runs']} ({100 * s['wilson_low']:.1f}-"
              f"{100 * s['wilson_high']:.1f} %)", str(s["diverged"]), str(s["neither"]),
-             _fmt(s["settling_time_s"]["median"]), _fmt(s["peak_abs_u"]["median"], ".3g"),
-             _fmt(s["peak_abs_u"]["p95"], ".3g")] for s in summary]
-    print(_align(["uncertainty", "controller", "settled (95 % CI)", "diverged", "neither",
-                  "median t_s (s)", "peak |u| median", "p95"], rows))
+             (_fmt(s["residual_q_u"]["median"], ".2g") if rig
+              else _fmt(s["settling_time_s"]["median"])),
+             *([_fmt(100 * s["saturated_fraction_median"], ".3g")] if rig else []),
+             _fmt(s["peak_abs_u"]["median"], ".3g"), _fmt(s["peak_abs_u"]["p95"], ".3g")]
+            for s in summary]
+    print(f"{loop.describe()}")
+    print(_align(["uncertainty", "controller", f"{crit} (95 % CI)", "diverged",
+                  "neither",
+                  "median residual |q_u|" if rig else "median t_s (s)",
+                  *(["median clipped (%)"] if rig else []), "peak |u| median", "p95"], rows))
     for p in pairs:
         verdict = "significant" if p["significant"] else "not significant"
         print(f"±{100 * p['level']:g} %: {p['a']} vs {p['b']}: {p['a_only']} runs only "
-              f"{p['a']} settled, {p['b_only']} only {p['b']}; McNemar p = "
+              f"{p['a']} {crit}, {p['b_only']} only {p['b']}; McNemar p = "
               f"{p['p_value']:.3g} ({verdict} at 5 %)")
     from .simulation.lanes import path_name
 
@@ -811,9 +902,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", nargs="?", metavar="SCENARIO",
                    help="a scenario of the plant (see 'underact list')")
     common(s)
-    s.add_argument("--controller", default="tuned", metavar="NAME|FILE",
+    s.add_argument("--controller", default=None, metavar="NAME|FILE",
                    help="tuned, paper, lqr, backstepping, sliding-mode, or a .toml design "
-                        "file (default: %(default)s)")
+                        "file (default: the loop's default design, 'underact list')")
+    _add_loop_options(s, spread=False)
     s.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
                    help="actuator saturation |u| <= U (N·m); none by default")
     s.add_argument("--damping", action="store_true", help="include viscous damping Dr, Dp")
@@ -908,7 +1000,9 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("scenario", metavar="SCENARIO", help="the scenario to start from")
     mc.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     mc.add_argument("--controller", action="append", metavar="NAME",
-                    help="controller name or .toml design, repeatable (default: tuned, lqr)")
+                    help="controller name or .toml design, repeatable (default: the loop's "
+                         "default design, 'underact list', and lqr)")
+    _add_loop_options(mc, spread=True)
     mc.add_argument("--runs", type=_positive_int("--runs"), default=1000,
                     help="sampled plants per level (default: %(default)s)")
     mc.add_argument("--uncertainty", nargs="+", default=[0.2],
@@ -1037,6 +1131,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "
                         "each")
+    ls.add_argument("--loop", choices=("ideal", "rig"), default="ideal",
+                    help="rig: also each plant's rig spread (what differs between two units, "
+                         "with its source) and track limit")
     ls.set_defaults(func=cmd_list)
 
     b = sub.add_parser("bench", help="benchmark the engine against numpy, solve_ivp and "

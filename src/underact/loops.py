@@ -142,8 +142,9 @@ class IdealLoop(_LoopBase):
     success = "settled"
 
     def runs(self, entry, nominal, factors, run_ids, *, seed: int, n_total: int,
-             scenario=None, t_final: float, stop_on_settle: bool = True) -> LoopRuns:
-        """The runs of a study: ``factors`` one dict of mechanical factors per run."""
+             scenario=None, t_final: float, dt: float = 1e-4) -> LoopRuns:
+        """The runs of a study: ``factors`` one dict of mechanical factors per run (the
+        other arguments are the rig's; the ideal loop draws nothing)."""
         from .elements.swing_up import scenario_elements
 
         plants = [nominal.perturbed(**f) if f else nominal for f in factors]
@@ -220,7 +221,7 @@ class RigLoop(_LoopBase):
 
         return ZeroOrderHold(self.period(dt), delay=self.delay)
 
-    def observers(self, entry, *, stop_on_settle: bool = False) -> tuple:
+    def observers(self, entry) -> tuple:
         """The standard metrics, ``balanced``, and the entry's track limit where it has one
         (no early stop: ``balanced`` is judged over the run's last second)."""
         from .observers.rig import Balanced, TrackLimit
@@ -253,8 +254,7 @@ class RigLoop(_LoopBase):
         return p, (motor.perturbed(**motor_f) if motor_f else motor), drawn
 
     def runs(self, entry, nominal, factors, run_ids, *, seed: int, n_total: int,
-             scenario=None, t_final: float, stop_on_settle: bool = False,
-             dt: float = 1e-4) -> LoopRuns:
+             scenario=None, t_final: float, dt: float = 1e-4) -> LoopRuns:
         """The runs of a study: ``factors`` one dict of mechanical factors per run, applied
         to the rig's nominal true plant; then each run's rig draw."""
         from .elements.dc_motor import DCMotor

@@ -56,6 +56,7 @@ def run_scenario(
     save_every: int = 10,
     progress: bool = False,
     literal_disturbance: bool = False,
+    loop=None,
 ) -> SimulationResult:
     """Run one scenario of a named plant with a named controller, a design or a controller.
 
@@ -63,17 +64,29 @@ def run_scenario(
     :class:`FiniteTimeDesign`, or a controller object built on the plant's nominal model.
     ``u_max`` wraps the controller in actuator saturation; ``elements`` adds loop elements.
     ``literal_disturbance`` replaces a scenario's scaled disturbance by the paper's literal
-    1 N m (only for scenarios that have a disturbance).
+    1 N m (only for scenarios that have a disturbance). ``loop``: None or an
+    :class:`~underact.loops.IdealLoop` for the ideal loop; a :class:`~underact.loops.RigLoop`
+    runs the rig's unit (its nominal one with ``spread=False``, else the draw of run 0 of
+    seed 0) with the scenario's perturbation, and judges it ``balanced``.
     """
     _, sc, ctrl, true, x0, elements, dist, tf = _scenario_parts(
         scenario, plant, controller, u_max, elements, t_final, damping, model,
         literal_disturbance)
+    sensor = observers = None
+    if loop is not None and loop.name == "rig":
+        entry = plant_entry(plant)
+        lr = loop.runs(entry, entry.params(), [dict(sc.perturbation)], [0], seed=0,
+                       n_total=1, scenario=None, t_final=tf, dt=dt)
+        true, sensor, observers = lr.plants[0], lr.sensors[0], lr.observers
+        elements = tuple(elements) + lr.elements[0]  # the scenario's first, then the rig's
     table = simulate(true, ctrl, x0, elements=elements, disturbance=dist, t_final=tf, dt=dt,
-                     save_every=save_every, progress=progress,
+                     save_every=save_every, progress=progress, sensor=sensor,
+                     observers=observers,
                      labels={"scenario": sc.name, "plant_name": plant,
                              "label": f"{sc.name}/{ctrl.name}"})
     res = table.run(0)
-    res.config.update({"scenario": sc.name, "plant_name": plant, "controller_name": ctrl.name})
+    res.config.update({"scenario": sc.name, "plant_name": plant, "controller_name": ctrl.name,
+                       "loop": (loop.to_dict() if loop is not None else {"name": "ideal"})})
     return res
 
 

@@ -31,13 +31,13 @@ from ..elements.dc_motor import DCMotor
 from ..elements.swing_up import scenario_elements
 from ..errors import ConfigError
 from ..loops import RigLoop
+from ..observers.rig import BALANCE_TOL
 from ..registry import plant_entry
 from ..simulation.simulate import simulate
 
 __all__ = ["RealisticLoop", "realistic_loop", "hardware_check", "PHYSICS", "BALANCE_TOL"]
 
 PHYSICS = ("underact", "mujoco")
-BALANCE_TOL = 0.05  # rad
 
 
 @dataclasses.dataclass(frozen=True)

@@ -616,24 +616,40 @@ def plot_study(df, summary: list[dict], path, *, input_unit: str = "") -> None:
         return np.logspace(np.log10(lo), np.log10(hi), 31) if log else np.linspace(lo, hi, 31)
 
     groups = [first[first["controller"] == name] for name in names]
-    ts_all = [g.loc[g["settled"], "settling_time_s"].to_numpy(float) for g in groups]
+    rig = "loop" in first and (first["loop"] == "rig").any()
+    crit = "success" if "success" in first else "settled"
+    q_u = pos_name(first)
+    # the first panel: settling times (ideal loop), the pendulum's residual on a rig
+    col, xlabel, log0 = (("balance_residual_" + q_u, f"max |{q_u}| over the last second (rad)",
+                          True) if rig else ("settling_time_s", "settling time (s)", False))
+    ts_all = [g.loc[g[crit], col].to_numpy(float) for g in groups]
     pk_all = [g.loc[~g["diverged"], "peak_abs_u"].to_numpy(float) for g in groups]
     pk_all = [v[v > 0] for v in pk_all]
-    tb, pb = common_bins(ts_all, False), common_bins(pk_all, True)
+    if log0:
+        ts_all = [v[v > 0] for v in ts_all]
+    tb, pb = common_bins(ts_all, log0), common_bins(pk_all, True)
+    word = "balanced" if rig else "settled"
     for i, (name, g, ts, pk) in enumerate(zip(names, groups, ts_all, pk_all, strict=True)):
         if ts.size:
             axes[0].hist(ts, bins=tb, alpha=0.5, color=f"C{i}",
-                         label=f"{name} ({ts.size}/{len(g)} settled)")
+                         label=f"{name} ({ts.size}/{len(g)} {word})")
         if pk.size:
             axes[1].hist(pk, bins=pb, alpha=0.5, color=f"C{i}", label=name)
-    axes[0].set_xlabel("settling time (s)")
+    if log0:
+        from matplotlib.ticker import NullFormatter
+
+        axes[0].set_xscale("log")
+        axes[0].xaxis.set_minor_formatter(NullFormatter())  # no crowded minor labels
+    axes[0].set_xlabel(xlabel)
     axes[0].set_ylabel("runs")
-    axes[0].set_title(f"settled runs, uncertainty ±{100 * levels[0]:g} %", fontsize=9)
+    where = "rig loop" if rig else "ideal loop"
+    axes[0].set_title(f"{word} runs, uncertainty ±{100 * levels[0]:g} % ({where})", fontsize=9)
     axes[1].set_xscale("log")
     axes[1].set_xlabel(f"peak |u| ({input_unit})" if input_unit else "peak |u|")
     axes[1].set_title("runs that did not diverge", fontsize=9)
     for ax in axes[:2]:
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     if len(levels) > 1:
         ax = axes[2]
@@ -647,7 +663,7 @@ def plot_study(df, summary: list[dict], path, *, input_unit: str = "") -> None:
             ax.errorbar(x, 100 * y, yerr=100 * np.vstack([lo, hi]), marker="o", capsize=3,
                         color=f"C{i}", label=name)
         ax.set_xlabel("uncertainty (± %)")
-        ax.set_ylabel("settled (%), Wilson 95 %")
+        ax.set_ylabel(f"{word} (%), Wilson 95 %")
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

@@ -15,7 +15,7 @@ from ..registry import ControllerEntry, PlantEntry, register_controller
 from .design import gains_from_poles
 from .finite_time import FiniteTimeController, FiniteTimeDesign
 
-__all__ = ["PAPER_BETA", "PAPER_GAMMA", "preset_design", "CONTROLLER_PRESETS"]
+__all__ = ["PAPER_BETA", "PAPER_GAMMA", "preset_design", "CONTROLLER_PRESETS", "default_controller"]
 
 # Section 4 of the paper: kappa = 10, beta = (13, 12, 11, 20), Gamma = 500 I.
 PAPER_BETA = (13.0, 12.0, 11.0, 20.0)
@@ -77,3 +77,12 @@ register_controller(ControllerEntry("hardware", "the finite-time design with slo
 register_controller(ControllerEntry("backstepping", "the tuned gains with tau = 0 "
                                     "(asymptotic), a fixed",
                                     _builder("backstepping")))
+
+
+def default_controller(entry: PlantEntry, loop: str = "ideal") -> str:
+    """The plant's default design for a loop: ``tuned`` in the ideal loop; on the rig the
+    finite-time design chosen under the rig's loop (``hardware``) where the plant has one,
+    else ``tuned`` (``underact list`` shows which serves which loop)."""
+    if loop == "rig" and entry.hardware_poles is not None:
+        return "hardware"
+    return "tuned"

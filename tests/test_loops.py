@@ -1,0 +1,201 @@
+"""The loop a study runs in (underact.loops): the rig's spread against its definition, its
+per-run parts, the rig's observers against the trajectory, and a Monte Carlo study on the rig.
+
+Engine path: the scalar path (``lanes=1``) where a comparison is bit for bit; the study
+runs on this machine's automatic path and asserts nothing path-dependent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from underact.analysis.montecarlo import MonteCarloSpec, read_runs, run_montecarlo, summarize
+from underact.controllers.files import make_controller
+from underact.errors import ConfigError
+from underact.loops import IdealLoop, RigLoop, RigRange, loop_from_dict, make_loop, rig_streams
+from underact.observers.rig import Balanced, TrackLimit
+from underact.registry import plant_entry
+from underact.simulation.simulate import simulate
+
+QUBE = "qube-servo-2"
+
+
+def test_a_rig_range_draws_its_law_on_its_interval():
+    u = np.linspace(0.0, 1.0, 11)
+    lin = RigRange("motor", "Rm", 0.9, 1.25)
+    log = RigRange("plant", "Dr", 5e-6, 1.5e-3, mode="value", law="log-uniform")
+    assert [lin.draw(x) for x in (0.0, 1.0)] == pytest.approx([0.9, 1.25])
+    assert [log.draw(x) for x in (0.0, 1.0)] == pytest.approx([5e-6, 1.5e-3])
+    # log-uniform: the midpoint of the unit interval is the geometric mean
+    assert log.draw(0.5) == pytest.approx(math.sqrt(5e-6 * 1.5e-3))
+    assert np.all(np.diff([log.draw(x) for x in u]) > 0)
+
+
+@pytest.mark.parametrize("kw, field", [({"law": "normal"}, "law"), ({"mode": "set"}, "mode"),
+                                       ({"part": "gearbox"}, "part"), ({"low": -1.0}, "low"),
+                                       ({"low": 2.0}, "low")])
+def test_a_bad_rig_range_names_its_field(kw, field):
+    args = {"part": "motor", "field": "Rm", "low": 0.9, "high": 1.1, **kw}
+    with pytest.raises(ConfigError, match=field):
+        RigRange(**args)
+
+
+def test_a_runs_rig_draw_depends_on_its_run_id_alone():
+    whole = rig_streams(5, np.arange(6), 6, 3)
+    alone = rig_streams(5, [3], 6, 3)
+    assert np.array_equal(whole[3], alone[0])
+    assert len({tuple(r) for r in whole}) == 6  # every run its own
+    assert np.all((whole[:, :3] >= 0) & (whole[:, :3] < 1))
+    seeds = whole[:, 3]
+    assert np.all(seeds == np.floor(seeds)) and seeds.max() < 2**52  # exact as float64
+
+
+def test_the_rig_builds_each_run_from_the_entrys_spread():
+    entry = plant_entry(QUBE)
+    rig = RigLoop()
+    n = 40
+    mech = [{"I": 1.1, "m": 0.9}] * n
+    lr = rig.runs(entry, entry.params(), mech, np.arange(n), seed=2, n_total=n,
+                  t_final=1.0)
+    base = entry.params(damping=True, model="rigid")
+    spread = {f"rig_{r.part}_{r.field}": r for r in entry.rig_spread}
+    assert set(lr.draws[0]) == set(spread)
+    for p, d, els, s in zip(lr.plants, lr.draws, lr.elements, lr.sensors, strict=True):
+        assert p.model == "rigid"
+        assert p.m == pytest.approx(base.m * 0.9)
+        # the mechanical factor, then the rig's factor on the arm's inertia
+        assert p.I == pytest.approx(base.I * 1.1 * d["rig_plant_I"])
+        assert (p.Dr, p.Dp) == (d["rig_plant_Dr"], d["rig_plant_Dp"])
+        for key, r in spread.items():
+            assert r.low <= d[key] <= r.high
+        hold, motor = els
+        assert hold.period == pytest.approx(1 / 500)
+        assert motor.nominal == entry.motor  # the command is converted by the datasheet motor
+        assert motor.true.Rm == pytest.approx(entry.motor.Rm * d["rig_motor_Rm"])
+        assert motor.true.kt == motor.true.km == pytest.approx(entry.motor.kt *
+                                                               d["rig_motor_kt"])
+        assert s.resolution == tuple(entry.encoder_resolution)
+    assert len({s.seed for s in lr.sensors}) == n
+    # the draws cover the ranges: log-uniform I factor on both sides of its geometric mean
+    f_i = np.array([d["rig_plant_I"] for d in lr.draws])
+    assert f_i.min() < 0.5 < f_i.max()
+    # without the spread: the nominal unit
+    lr0 = RigLoop(spread=False).runs(entry, entry.params(), [{}], [0], seed=2, n_total=1,
+                                     t_final=1.0)
+    assert lr0.plants[0] == base and lr0.elements[0][1].true == entry.motor
+
+
+def test_a_loop_is_named_checked_and_stored():
+    assert make_loop("ideal") == IdealLoop() == loop_from_dict(None)
+    rig = make_loop("rig", rate=250.0, delay=1, noise_std=(1e-3, 2e-3))
+    assert loop_from_dict(json.loads(json.dumps(rig.to_dict()))) == rig
+    with pytest.raises(ConfigError, match="--loop"):
+        make_loop("hil")
+    with pytest.raises(ConfigError, match="--delay"):
+        make_loop("rig", delay=2)
+    with pytest.raises(ConfigError, match="--rate"):
+        RigLoop(rate=300.0).period(1e-4)  # 1/300 s is not a whole number of steps
+    with pytest.raises(ConfigError, match="no motor or encoders"):
+        RigLoop().check_entry(plant_entry("inertia-wheel"))
+
+
+def test_per_run_elements_equal_each_run_alone():
+    """Two runs with different motors in one batch: each is the run simulated by itself
+    (scalar path, bit for bit)."""
+    entry = plant_entry(QUBE)
+    rig = RigLoop()
+    lr = rig.runs(entry, entry.params(), [{}, {"I": 0.9}], [0, 1], seed=4, n_total=2,
+                  t_final=0.3)
+    assert lr.elements[0][1].true != lr.elements[1][1].true
+    ctrl = make_controller("lqr", QUBE, entry.params())
+    x0 = np.array([0.0, 0.0, 0.2, 0.0])
+    kw = {"t_final": 0.3, "save_every": 50, "observers": lr.observers, "lanes": 1}
+    both = simulate(lr.plants, ctrl, x0, sensor=lr.sensors, elements=lr.elements, **kw)
+    for b in range(2):
+        one = simulate(lr.plants[b], ctrl, x0, sensor=lr.sensors[b], elements=lr.elements[b],
+                       **kw)
+        assert np.array_equal(both.run(b).x, one.run(0).x)
+        assert np.array_equal(both.run(b).u, one.run(0).u)
+    assert not np.array_equal(both.run(0).u, both.run(1).u)
+    with pytest.raises(ConfigError, match="expected one or 3 values, got 2"):
+        simulate(lr.plants, ctrl, x0, elements=[lr.elements[0]] * 3, t_final=0.01)
+
+
+def test_balanced_and_the_track_limit_against_the_trajectory():
+    """``balanced`` and ``balance_residual_*`` from the saved trajectory's last second; the
+    track limit stops the run the first step past it (cart-pole, ideal state, scalar path)."""
+    entry = plant_entry("cart-pole")
+    nominal = entry.params()
+    ctrl = make_controller("lqr", "cart-pole", nominal)
+    x0 = np.array([0.0, 0.0, 0.2, 0.0])
+    tf, dt = 3.0, 1e-4
+    obs = (Balanced(tol=0.05), TrackLimit(1.0, index=0))
+    r = simulate(nominal, ctrl, x0, observers=obs, t_final=tf, dt=dt, save_every=1,
+                 lanes=1).run(0)
+    last = r.t >= tf - 1.0
+    assert r.metrics["balance_residual_theta"] == pytest.approx(np.abs(r.x[last, 2]).max(),
+                                                                abs=1e-12)
+    assert r.metrics["balance_residual_x"] == pytest.approx(np.abs(r.x[last, 0]).max(),
+                                                            abs=1e-12)
+    assert r.metrics["balanced"] and not r.metrics["track_limit_hit"]
+    peak_x = float(np.abs(r.x[:, 0]).max())
+    tight = (Balanced(tol=0.05), TrackLimit(0.5 * peak_x, index=0))
+    s = simulate(nominal, ctrl, x0, observers=tight, t_final=tf, dt=dt, save_every=1,
+                 lanes=1).run(0)
+    first = r.t[np.argmax(np.abs(r.x[:, 0]) > 0.5 * peak_x)]
+    assert s.metrics["track_limit_hit"]
+    assert s.metrics["track_limit_time_s"] == pytest.approx(first, abs=1.5 * dt)
+    assert s.t[-1] == pytest.approx(first, abs=1.5 * dt)  # the run stops there
+    assert not s.metrics["balanced"] and not s.metrics["diverged"]
+    # a tolerance below the residual: not balanced
+    strict = simulate(nominal, ctrl, x0, observers=(Balanced(tol=0.5 * r.metrics[
+        "balance_residual_theta"]),), t_final=tf, dt=dt, lanes=1).run(0)
+    assert not strict.metrics["balanced"]
+
+
+@pytest.mark.slow  # a rig kernel per controller on this machine's path (in .ci/run)
+@pytest.mark.engine_path
+def test_a_rig_study_stores_its_loop_draws_and_success(tmp_path):
+    spec = MonteCarloSpec(plant=QUBE, scenario="near-upright", controllers=("hardware", "lqr"),
+                          runs=4, levels=(0.2,), seed=3, t_final=1.5, chunk=4, loop="rig")
+    run_montecarlo(spec, tmp_path)
+    df = read_runs(tmp_path)
+    assert set(df["loop"]) == {"rig"}
+    assert df["success"].equals(df["balanced"].astype(bool))
+    assert set(df["outcome"]) <= {"balanced", "diverged", "not balanced", "track limit"}
+    a, b = (df[df["controller"] == c].set_index("run_id") for c in ("hardware", "lqr"))
+    for col in [c for c in df.columns if c.startswith("rig_")]:  # the same rig for both
+        assert a[col].equals(b[col])
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["spec"]["loop"]["name"] == "rig" and "balanced" in manifest["success"]
+    s = summarize(df, order=("hardware", "lqr"))
+    assert s[0]["success"] == "balanced" and s[0]["succeeded"] == int(a["balanced"].sum())
+    # the stored configuration replays the run: the rig's sensor, elements and observers
+    from underact.analysis.montecarlo import rerun_row
+
+    stored, again, _ = rerun_row(tmp_path, 1, controller="lqr")
+    assert stored["peak_abs_u"] == again["peak_abs_u"]
+    # another loop in the same folder is another study
+    with pytest.raises(ConfigError, match="another study"):
+        run_montecarlo(dataclasses.replace(spec, loop="ideal"), tmp_path)
+
+
+def test_the_rig_refuses_a_plant_without_hardware():
+    with pytest.raises(ConfigError, match="--loop rig"):
+        MonteCarloSpec(plant="inertia-wheel", scenario="near-upright", controllers=("lqr",),
+                       runs=2, levels=(0.2,), loop="rig")
+
+
+def test_an_ideal_study_keeps_its_criterion_and_says_its_loop(tmp_path):
+    spec = MonteCarloSpec(plant=QUBE, scenario="near-upright", controllers=("lqr",), runs=3,
+                          levels=(0.2,), seed=3, t_final=3.0, chunk=3)
+    run_montecarlo(spec, tmp_path)
+    df = read_runs(tmp_path)
+    assert set(df["loop"]) == {"ideal"} and df["success"].equals(df["settled"].astype(bool))
+    assert "balanced" not in df and not any(c.startswith("rig_") for c in df.columns)
+    assert summarize(df)[0]["success"] == "settled"
