@@ -199,3 +199,52 @@ def test_an_ideal_study_keeps_its_criterion_and_says_its_loop(tmp_path):
     assert set(df["loop"]) == {"ideal"} and df["success"].equals(df["settled"].astype(bool))
     assert "balanced" not in df and not any(c.startswith("rig_") for c in df.columns)
     assert summarize(df)[0]["success"] == "settled"
+
+
+@pytest.mark.slow  # the rig's kernels of two scenarios (in .ci/run)
+@pytest.mark.engine_path
+def test_tune_on_the_rig_scores_the_montecarlo_draws(tmp_path):
+    """``tune --loop rig --robust`` is scored on the draws a Monte Carlo study of the same
+    seed runs (mechanical factors and the rig's spread): its balanced count equals the
+    study's, scenario by scenario."""
+    from underact.analysis.tune import RobustSet, score_rig
+    from underact.controllers.presets import preset_design
+
+    design = preset_design("hardware", plant_entry(QUBE))
+    robust = RobustSet(spread=0.2, n_plants=4, seed=9)
+    score, info = score_rig(design, QUBE, ("near-upright", "tilted"), robust, RigLoop(),
+                            dt=1e-4, t_final=1.5)
+    total = 0
+    for sc in ("near-upright", "tilted"):
+        spec = MonteCarloSpec(plant=QUBE, scenario=sc, controllers=("hardware",), runs=4,
+                              levels=(0.2,), seed=9, t_final=1.5, loop="rig")
+        run_montecarlo(spec, tmp_path / sc)
+        total += int(read_runs(tmp_path / sc)["balanced"].sum())
+    assert info["balanced"] == total and info["runs"] == 8
+    from underact.analysis.tune import wilson_interval
+
+    low = wilson_interval(total, 8)[0]
+    assert score >= 100.0 * (1.0 - low)  # ranked first by the Wilson lower bound
+
+
+@pytest.mark.slow  # a rig kernel on the lane path (in .ci/run)
+@pytest.mark.engine_path
+def test_a_rig_roa_map_puts_each_start_through_the_rigs_nominal_unit():
+    """Each grid point of ``roa --loop rig`` has the outcome of that start run alone in the
+    rig's nominal unit with the scenario's perturbation (the same outcomes on every path)."""
+    from underact.analysis.roa import GridAxis, roa_map
+
+    xa, ya = GridAxis("phi", 0.1, 0.9, 2), GridAxis("phi_dot", -1.0, 1.0, 2)
+    (m,) = roa_map(QUBE, ["lqr"], "near-upright", xa, ya, t_final=1.5, loop=RigLoop())
+    assert m.success == "balanced"
+    entry = plant_entry(QUBE)
+    sc = entry.scenario("near-upright")
+    lr = RigLoop(spread=False).runs(entry, entry.params(), [dict(sc.perturbation)], [0],
+                                    seed=0, n_total=1, t_final=1.5)
+    ctrl = make_controller("lqr", QUBE, entry.params())
+    for j, phi in enumerate(xa.values):
+        for i, w in enumerate(ya.values):
+            one = simulate(lr.plants, ctrl, [0.0, 0.0, phi, w], sensor=lr.sensors,
+                           elements=lr.elements, observers=lr.observers, t_final=1.5)
+            assert m.settled[i, j] == bool(one["balanced"][0]), (phi, w)
+    assert m.settled.any() and not m.settled.all()  # the grid reaches past the rig's region

@@ -583,20 +583,24 @@ def cmd_montecarlo(args) -> int:
 
 def cmd_robustness(args) -> int:
     from .analysis.montecarlo import arrow_columns, write_parquet_atomic
-    from .analysis.robustness_suite import SUCCESS, plot_suite, run_suite
+    from .analysis.robustness_suite import plot_suite, run_suite
+    from .controllers.presets import default_controller
     from .jsonsafe import dumps
     from .progress import RunProgress
 
     entry = plant_entry(args.plant)
     entry.scenario(args.scenario)
-    controllers = args.controller or ["tuned", "lqr"]
+    loop = _loop_from_args(args, spread=False)
+    if loop.name == "rig":
+        loop.check_entry(entry)
+    controllers = args.controller or [default_controller(entry, loop.name), "lqr"]
     _check_controllers(controllers, args.plant)
     bar = RunProgress("robustness", quiet=args.quiet)
     t0 = time.perf_counter()
     res = run_suite(args.plant, controllers, scenario=args.scenario, criteria=args.criteria,
                     n_levels=args.levels, repetitions=args.repetitions,
                     pulse_max=args.pulse_max, seed=args.seed, t_final=args.t_final,
-                    dt=args.dt, progress=bar)
+                    dt=args.dt, progress=bar, loop=loop)
     wall = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -618,10 +622,11 @@ def cmd_robustness(args) -> int:
     plot_suite(res, out / "robustness.png", out / "robustness_levels.png")
     crit = [c.name for c in res.criteria] + ["overall"]
     by = {(r["criterion"], r["controller"]): r for r in scores}
-    rows = [[c, str(by[(c, controllers[0])]["runs"]),
+    rows = [[c, by[(c, controllers[0])]["success"], str(by[(c, controllers[0])]["runs"]),
              *(f"{100 * by[(c, n)]['score']:.1f} %" for n in controllers)] for c in crit]
-    print(_align(["criterion", "runs", *controllers], rows))
-    print(f"success: {SUCCESS}")
+    print(loop.describe())
+    print(_align(["criterion", "success", "runs", *controllers], rows))
+    print(f"success: {res.config['success']}")
     print(f"wrote {out}/scores.csv, levels.csv, runs.parquet, robustness.json, robustness.png, "
           f"robustness_levels.png ({wall:.1f} s)")
     return 0
@@ -722,7 +727,12 @@ def cmd_roa(args) -> int:
     if len(grid) != 2:
         raise UnderactError(f"--grid: give two axes NAME:LO:HI:N, got {len(grid)}")
     xa, ya = (parse_axis(g) for g in grid)
-    controllers = args.controller or ["tuned", "lqr"]
+    from .controllers.presets import default_controller
+
+    loop = _loop_from_args(args)
+    if loop.name == "rig":
+        loop.check_entry(entry)
+    controllers = args.controller or [default_controller(entry, loop.name), "lqr"]
     _check_controllers(controllers, args.plant)
     from .progress import RunProgress
 
@@ -730,20 +740,22 @@ def cmd_roa(args) -> int:
     bar.start(len(controllers) * xa.n * ya.n * (1 + (args.plants or 0)))
     t0 = time.perf_counter()
     maps = roa_map(args.plant, controllers, args.scenario, xa, ya, t_final=args.t_final,
-                   dt=args.dt, progress=bar)
+                   dt=args.dt, progress=bar, loop=loop)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     model = plant_for(entry.params())
     units = dict(zip(model.state_names, model.state_units, strict=True))
     boundary = model.state_names[model.normal_form().unactuated]
-    plot_roa(maps, out / "roa.png", title=f"{args.scenario} on {args.plant}: settled region "
-             f"over {xa.name}(0) x {ya.name}(0)", units=units, boundary=boundary)
+    crit = loop.success
+    where = "rig loop, nominal unit" if loop.name == "rig" else "ideal loop"
+    plot_roa(maps, out / "roa.png", title=f"{args.scenario} on {args.plant} ({where}): {crit} "
+             f"region over {xa.name}(0) x {ya.name}(0)", units=units, boundary=boundary)
     (out / "roa.json").write_text(dumps({"version": __version__, "plant": args.plant,
-                                         "scenario": args.scenario,
+                                         "scenario": args.scenario, "loop": loop.to_dict(),
                                          "maps": [m.to_dict() for m in maps]}, indent=2))
     for m in maps:
         print(f"{m.controller}: {100 * m.settled_fraction:.1f} % of {m.settled.size} starts "
-              f"settled, {int(m.diverged.sum())} diverged")
+              f"{crit}, {int(m.diverged.sum())} diverged ({where})")
     written = "roa.png, roa.json"
     if args.plants:
         import numpy as np
@@ -753,20 +765,23 @@ def cmd_roa(args) -> int:
         spreads = roa_over_plants(args.plant, controllers, args.scenario, xa, ya,
                                   n_plants=args.plants, uncertainty=args.uncertainty,
                                   seed=args.seed, t_final=args.t_final, dt=args.dt,
-                                  progress=bar)
+                                  progress=bar, loop=loop)
         plot_roa_spread(spreads, out / "roa_plants.png",
                         title=f"{args.scenario} on {args.plant}, {args.plants} plants within "
-                              f"±{100 * args.uncertainty:g} %", units=units,
+                              f"±{100 * args.uncertainty:g} % "
+                              f"({'rig loop with its spread' if loop.name == 'rig' else where})",
+                        units=units,
                         boundary=boundary)
         (out / "roa_plants.json").write_text(dumps({"version": __version__,
                                                     "plant": args.plant,
                                                     "scenario": args.scenario,
+                                                    "loop": loop.to_dict(),
                                                     "maps": [m.to_dict() for m in spreads]},
                                                    indent=2))
         for m in spreads:
             pp = m.per_plant
             print(f"{m.controller}: on {pp.size} plants within ±{100 * args.uncertainty:g} %: "
-                  f"{100 * m.robust_fraction:.1f} % of the grid settles on every plant; per "
+                  f"{100 * m.robust_fraction:.1f} % of the grid {crit} on every plant; per "
                   f"plant {100 * pp.min():.1f} % (min) {100 * np.median(pp):.1f} % (median) "
                   f"{100 * pp.max():.1f} % (max)")
         written += ", roa_plants.png, roa_plants.json"
@@ -822,10 +837,13 @@ def cmd_tune(args) -> int:
         a_factor = "search"
     if a_factor == "search" and robust is None:
         raise UnderactError("--a-factor: 'search' needs --robust (the set it is searched over)")
+    loop = _loop_from_args(args)
+    if loop.name == "rig" and args.a_factor is None:
+        a_factor = None  # the hardware design's a_factor, adapted by its estimator
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
                seed=args.seed, dt=args.dt, t_final=args.t_final, saturate=args.saturate,
                robust=robust, a_factor=a_factor, a_estimator=args.a_estimator,
-               log=lambda msg: print(msg, file=sys.stderr))
+               log=lambda msg: print(msg, file=sys.stderr), loop=loop)
     p = res.params
     print(f"best design after {res.evaluations} evaluations: lambda = {p['lambda']:.4g} 1/s, "
           f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}, a_factor = "
@@ -837,19 +855,32 @@ def cmd_tune(args) -> int:
         _hint_short_horizon(False, False, args.t_final)
     best = min(res.history, key=lambda h: h["score"])
     unit = entry.plant_class.input_unit
-    print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} {unit}, "
-          f"saturated fraction {[round(v, 4) for v in best['saturated_fraction']]}")
+    if loop.name == "rig":
+        print(f"rig: balanced {best['balanced']}/{best['runs']} of the draws (Wilson 95 % "
+              f"interval {best['wilson_low']:.3f} - {best['wilson_high']:.3f}), median "
+              f"residual |q_u| {_fmt(best['median_residual_q_u'], '.3g')} rad, "
+              f"{best['diverged']} diverged, amplifier clipped "
+              f"{[round(100 * v, 2) for v in best['saturated_fraction']]} % of the time")
+    else:
+        print(f"settling times {best['settling_times']} s, peak |u| {best['peak_abs_u']:.4g} "
+              f"{unit}, saturated fraction {[round(v, 4) for v in best['saturated_fraction']]}")
     meta = {"version": __version__, "plant": args.plant, "scenarios": list(args.scenarios),
             "u_max": args.u_max if args.u_max is not None else "none",
             "saturate": args.saturate, "budget": args.budget, "seed": args.seed,
             "score": res.score, "start_score": res.start_score, "feasible": res.feasible,
             **{k: v for k, v in p.items()}}
-    if robust is not None:
+    meta["loop"] = loop.to_dict()
+    if robust is not None and loop.name != "rig":
         print(f"robust: settled {best['settled']}/{best['runs']} of the draws at "
               f"+-{100 * robust.spread:g} % (Wilson 95 % interval {best['wilson_low']:.3f} - "
               f"{best['wilson_high']:.3f}), median settling time "
               f"{best['median_settling_time_s']} s, {best['diverged']} diverged")
         meta["designed_for"] = {**robust.to_dict(), "success_rate": best["success_rate"],
+                                "wilson_low": best["wilson_low"],
+                                "wilson_high": best["wilson_high"]}
+    if loop.name == "rig":
+        meta["designed_for"] = {**robust.to_dict(), "loop": loop.to_dict(),
+                                "success": "balanced", "success_rate": best["success_rate"],
                                 "wilson_low": best["wilson_low"],
                                 "wilson_high": best["wilson_high"]}
     save_design(out, res.design.with_(name=out.stem), meta=meta)
@@ -971,6 +1002,7 @@ def build_parser() -> argparse.ArgumentParser:
                    default=None, metavar="BANDWIDTH",
                    help="bandwidth (1/s) of the design's estimator of a, 0 = off (default: "
                         "the preset's)")
+    _add_loop_options(t, spread=True)
     t.set_defaults(func=cmd_tune)
 
     an = sub.add_parser("analyze", help="a design's robustness explained: the linearised true "
@@ -1058,7 +1090,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "criterion")
     rb.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     rb.add_argument("--controller", action="append", metavar="NAME",
-                    help="controller name or .toml design, repeatable (default: tuned, lqr)")
+                    help="controller name or .toml design, repeatable (default: the loop's "
+                         "default design and lqr)")
     rb.add_argument("--scenario", default="near-upright",
                     help="the initial state of every criterion but initial-angle (default: "
                          "%(default)s; the suite runs on the nominal plant)")
@@ -1080,6 +1113,7 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", default="results/robustness",
                     help="output folder (default: %(default)s)")
     rb.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_loop_options(rb, spread=False)
     rb.set_defaults(func=cmd_robustness)
 
     hw = sub.add_parser("hardware-check", help="every controller under the realistic loop "
@@ -1127,6 +1161,7 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--seed", type=_seed_arg(), default=0, help="seed of the sampled plants")
     ro.add_argument("--out", default="results/roa", help="output folder (default: %(default)s)")
     ro.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_loop_options(ro, spread=True)
     ro.set_defaults(func=cmd_roa)
 
     ls = sub.add_parser("list", help="the plants, their scenarios and the controllers, one line "

@@ -38,7 +38,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["LOOP_NAMES", "RigRange", "LoopRuns", "IdealLoop", "RigLoop", "make_loop",
+__all__ = ["LOOP_NAMES", "RigRange", "MOTOR_SPREAD", "LoopRuns", "IdealLoop", "RigLoop", "make_loop",
            "loop_from_dict", "rig_streams"]
 
 LOOP_NAMES = ("ideal", "rig")
@@ -96,6 +96,17 @@ class RigRange:
     def to_dict(self) -> dict:
         """Every field by name."""
         return dataclasses.asdict(self)
+
+
+# what differs between two units of any motor-driven lab plant (the DC motor's part of each
+# plant's rig_spread)
+MOTOR_SPREAD = (
+    RigRange("motor", "Rm", 0.9, 1.25, source="a +-10 % winding tolerance, and copper's "
+             "+0.39 %/K for a winding up to 40 K above 20 C: an engineering estimate, no "
+             "unit's spread is published"),
+    RigRange("motor", "kt", 0.9, 1.1, source="+-10 % on the torque and back-EMF constant "
+             "(one constant in SI units): an engineering estimate"),
+)
 
 
 def rig_streams(seed: int, run_ids, n_total: int, k: int) -> np.ndarray:

@@ -94,9 +94,13 @@ def test_scores_are_the_settled_fractions(small):
             assert r["score"] == pytest.approx(np.mean(mine))
             continue
         g = df[(df.criterion == r["criterion"]) & (df.controller == r["controller"])]
-        assert r["score"] == g["settled"].mean()
+        assert r["score"] == g["success"].mean()
+        assert g["success"].equals(g["settled" if r["success"] == "settled" else "balanced"])
         assert (r["wilson_low"], r["wilson_high"]) == pytest.approx(
-            wilson_interval(int(g["settled"].sum()), len(g)))
+            wilson_interval(int(g["success"].sum()), len(g)))
+    # noise, delay and the actuator's lag are judged by the final state, the rest by settling
+    crit = {r["criterion"]: r["success"] for r in sc if r["controller"] == "tuned"}
+    assert {c for c, v in crit.items() if v == "balanced"} == {"noise", "delay", "actuator"}
     # the large-angle starts separate them: backstepping leaves the domain from 81 degrees
     ia = {r["controller"]: r["score"] for r in sc if r["criterion"] == "initial-angle"}
     assert ia["tuned"] > ia["backstepping"]
@@ -138,7 +142,7 @@ def test_cli_writes_table_and_figures(tmp_path, capsys):
                  "--levels", "2", "--repetitions", "1", "--t-final", "5", "--quiet", "--out",
                  str(out)]) == 0
     text = capsys.readouterr().out
-    assert "overall" in text and "success: settled" in text
+    assert "overall" in text and "success: parameters, initial angle, pulses: settled" in text
     sc = pd.read_csv(out / "scores.csv")
     assert set(sc["criterion"]) == {"initial-angle", "pulses", "overall"}
     assert len(pd.read_parquet(out / "runs.parquet")) == 4
@@ -178,3 +182,32 @@ def test_sensor_and_actuator_criteria_degrade_with_their_level(small):
                                 "delay": 1}]
     cfg = json.loads(df[df.criterion == "actuator"].iloc[0]["run_config"])
     assert cfg["elements"][0]["kind"] == "first-order-lag"
+
+
+@pytest.mark.slow  # rig kernels on this machine's path (in .ci/run)
+@pytest.mark.engine_path
+def test_the_suite_on_the_rig_moves_the_rigs_own_parts():
+    """``robustness --loop rig``: the noise criterion on the encoders' readings, the delay
+    criterion on the whole loop's sample period, every run judged balanced, on the rig's
+    nominal unit."""
+    from underact.loops import RigLoop
+    from underact.registry import plant_entry
+
+    r = rs.run_suite("qube-servo-2", ["lqr"], criteria=["noise", "delay", "parameters"],
+                     n_levels=2, repetitions=1, t_final=2.0, loop=RigLoop())
+    df = r.runs
+    assert df["success"].equals(df["balanced"].astype(bool))
+    cfg = {c: [json.loads(x) for x in df[df.criterion == c]["run_config"]]
+           for c in ("noise", "delay", "param:I")}
+    assert [c["sensor"]["noise_std"] for c in cfg["noise"]] == [[0.0, 0.0], [0.01, 0.01]]
+    assert [c["sensor"]["period"] for c in cfg["delay"]] == pytest.approx([0.002, 0.02])
+    holds = [c["elements"][0] for c in cfg["delay"]]
+    assert [h["kind"] for h in holds] == ["zero-order-hold"] * 2
+    assert [h["delay"] for h in holds] == [1, 1]
+    assert [h["period"] for h in holds] == pytest.approx([0.002, 0.02])
+    assert all(c["elements"][-1]["kind"] == "dc-motor" for v in cfg.values() for c in v)
+    rigid = plant_entry("qube-servo-2").params(damping=True, model="rigid")
+    assert [c["plant"]["I"] for c in cfg["param:I"]] == pytest.approx([0.75 * rigid.I,
+                                                                       1.25 * rigid.I])
+    assert all(c["plant"]["model"] == "rigid" for c in cfg["param:I"])
+    assert {s["success"] for s in r.scores() if s["criterion"] != "overall"} == {"balanced"}

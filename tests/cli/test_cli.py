@@ -57,6 +57,14 @@ def test_run_one_and_rerun_config(tmp_path, capsys):
     (["reproduce", "--plant", "segway"], "invalid choice"),
     (["run", "paper-1", "--t-final", "abc"], "--t-final must be a number"),
     (["run"], "give a SCENARIO or --config"),
+    (["montecarlo", "near-upright", "--rate", "400"], "--rate: options of --loop rig"),
+    (["montecarlo", "near-upright", "--plant", "inertia-wheel", "--loop", "rig"],
+     "names no motor or encoders"),
+    (["montecarlo", "near-upright", "--loop", "rig", "--rate", "300"], "whole number"),
+    (["run", "tilted", "--loop", "rig", "--u-max", "1"], "--u-max: not with --loop rig"),
+    (["tune", "near-upright", "--loop", "rig"], "tune needs --robust"),
+    (["tune", "near-upright", "--loop", "rig", "--robust", "--u-max", "1"],
+     "not with --loop rig"),
 ])
 def test_bad_options_one_line_exit_2(argv, needle):
     p = subprocess.run([sys.executable, "-m", "underact.cli", *argv], capture_output=True,

@@ -5,6 +5,12 @@ on the scenario's (true) plant with its disturbance; the run stops early once se
 diverged. A point counts as in the region when the run settled within the horizon. The
 settled-area fraction is the fraction of grid points that settled (points outside the
 normal form's domain, |q_u| >= pi/2, count as not settled and are marked).
+
+With ``loop`` a :class:`~underact.loops.RigLoop` (``roa --loop rig``) every point runs in
+the rig's loop to the horizon and counts when it *balanced* (within 0.05 rad over the last
+second): :func:`roa_map` on the rig's nominal unit with the scenario's perturbation,
+:func:`roa_over_plants` on the draws with the rig's spread (unless the loop's ``spread``
+is off). The maps' ``settled`` arrays then hold ``balanced`` and their ``success`` says so.
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ class RoaMap:
     diverged: np.ndarray  # (ny, nx) bool
     settling_time_s: np.ndarray  # (ny, nx), nan where not settled
     outside: np.ndarray  # (ny, nx) bool: the start is outside the normal form's domain
+    success: str = "settled"  # the loop's criterion: "settled" (ideal) or "balanced" (rig)
 
     @property
     def settled_fraction(self) -> float:
@@ -77,7 +84,7 @@ class RoaMap:
     def to_dict(self) -> dict:
         """Plain values: the axes, the fraction and every point's outcome (null: none)."""
         ts = np.where(np.isfinite(self.settling_time_s), self.settling_time_s, np.nan)
-        return {"controller": self.controller,
+        return {"controller": self.controller, "success": self.success,
                 "x": {"name": self.x_axis.name, "values": self.x_axis.values.tolist()},
                 "y": {"name": self.y_axis.name, "values": self.y_axis.values.tolist()},
                 "settled_fraction": self.settled_fraction,
@@ -104,16 +111,35 @@ def _grid_starts(model, sc, x_axis: GridAxis, y_axis: GridAxis, plant: str):
     return X, x0, inside
 
 
+def _loop_batch(loop, entry, nominal, factors, seed: int, sc, tf: float, dt: float):
+    """(plants, simulate's loop keywords, success column) of one batch: the true plants
+    from ``factors`` (one dict per run) in ``loop`` (None: the ideal loop)."""
+    if loop is None or loop.name == "ideal":
+        return ([nominal.perturbed(**f) if f else nominal for f in factors],
+                {"stop_on_settle": True}, "settled")
+    lr = loop.runs(entry, nominal, factors, range(len(factors)), seed=seed,
+                   n_total=len(factors), scenario=None, t_final=tf, dt=dt)
+    return lr.plants, {"sensor": lr.sensors, "elements": lr.elements,
+                       "observers": lr.observers}, "balanced"
+
+
 def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: GridAxis, *,
-            t_final: float | None = None, dt: float = 1e-4, progress=None) -> list[RoaMap]:
+            t_final: float | None = None, dt: float = 1e-4, progress=None,
+            loop=None) -> list[RoaMap]:
     """One map per controller over the grid ``x_axis`` x ``y_axis`` of initial states.
-    ``progress``: a RunProgress (advanced once per controller) or None."""
+    ``progress``: a RunProgress (advanced once per controller) or None. ``loop``: None
+    (ideal) or a rig loop (its nominal unit: the rig's spread is not drawn here)."""
+    import dataclasses
+
     entry = plant_entry(plant)
     sc = entry.scenario(scenario)
     nominal = entry.params()
     true = sc.true_params(nominal)
     model = plant_for(true)
     X, x0, inside = _grid_starts(model, sc, x_axis, y_axis, plant)
+    if loop is not None and loop.name == "rig":
+        loop.check_entry(entry)
+        loop = dataclasses.replace(loop, spread=False)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
     tf = t_final if t_final is not None else sc.t_final
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
@@ -124,16 +150,21 @@ def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: Gr
         diverged = ~inside.copy()
         ts = np.full(X.size, np.nan)
         idx = np.flatnonzero(inside)
+        crit = "balanced" if loop is not None and loop.name == "rig" else "settled"
         if idx.size:
-            t = simulate([true] * idx.size, ctrl, x0[idx], t_final=tf, dt=dt,
-                         stop_on_settle=True, disturbance=[dist] * idx.size)
-            settled[idx] = np.asarray(t["settled"], bool)
+            plants, kw, crit = _loop_batch(loop, entry, nominal,
+                                           [dict(sc.perturbation)] * idx.size, 0, sc, tf, dt)
+            t = simulate(plants, ctrl, x0[idx], t_final=tf, dt=dt,
+                         disturbance=[dist] * idx.size, **kw)
+            settled[idx] = np.asarray(t[crit], bool)
             diverged[idx] = np.asarray(t["diverged"], bool)
-            ts[idx] = np.asarray(t["settling_time_s"], float)
+            if crit == "settled":
+                ts[idx] = np.asarray(t["settling_time_s"], float)
         if progress:
             progress.advance(X.size, f"grid, {name}")
         maps.append(RoaMap(name, x_axis, y_axis, settled.reshape(shape),
-                           diverged.reshape(shape), ts.reshape(shape), ~inside.reshape(shape)))
+                           diverged.reshape(shape), ts.reshape(shape), ~inside.reshape(shape),
+                           success=crit))
     return maps
 
 
@@ -168,7 +199,8 @@ def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
     k = len(maps)
     fig, axes = plt.subplots(1, k, figsize=(4.6 * k + 1.2, 4.2), squeeze=False,
                              layout="constrained")
-    vmax = max((np.nanmax(m.settling_time_s) for m in maps if np.any(m.settled)), default=1.0)
+    vmax = max((np.nanmax(m.settling_time_s) for m in maps
+                if m.success == "settled" and np.any(m.settled)), default=1.0)
     im = None
     for ax, m in zip(axes[0], maps, strict=True):
         xa, ya = m.x_axis.values, m.y_axis.values
@@ -176,13 +208,23 @@ def plot_roa(maps: list[RoaMap], path, *, title: str, units: dict,
         fail = np.where(m.diverged, 1.0, np.where(m.settled, np.nan, 0.0))
         ax.imshow(fail, origin="lower", extent=ext, aspect="auto", interpolation="nearest",
                   cmap=ListedColormap(["0.75", "tab:red"]), vmin=0, vmax=1)
-        ts = np.where(m.settled, m.settling_time_s, np.nan)
-        im = ax.imshow(ts, origin="lower", extent=ext, aspect="auto", interpolation="nearest",
-                       cmap="viridis", vmin=0.0, vmax=vmax)
+        if m.success == "settled":
+            ts = np.where(m.settled, m.settling_time_s, np.nan)
+            im = ax.imshow(ts, origin="lower", extent=ext, aspect="auto",
+                           interpolation="nearest", cmap="viridis", vmin=0.0, vmax=vmax)
+        else:  # the rig: balanced or not, no settling time
+            ax.imshow(np.where(m.settled, 1.0, np.nan), origin="lower", extent=ext,
+                      aspect="auto", interpolation="nearest",
+                      cmap=ListedColormap(["tab:blue"]), vmin=0, vmax=1)
         _frame(ax, m, units, boundary)
-        ax.set_title(f"{m.controller}: {100 * m.settled_fraction:.1f} % settled", fontsize=9)
-    fig.colorbar(im, ax=axes[0].tolist(), label="settling time (s); red: diverged, "
-                 "grey: neither")
+        ax.set_title(f"{m.controller}: {100 * m.settled_fraction:.1f} % {m.success}",
+                     fontsize=9)
+    if im is not None:
+        fig.colorbar(im, ax=axes[0].tolist(), label="settling time (s); red: diverged, "
+                     "grey: neither")
+    else:  # the legend of the rig's colours under the title
+        title += ("\nblue: balanced (|q_u| < 0.05 rad over the last second); red: diverged; "
+                  "grey: neither")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -201,6 +243,7 @@ class RoaSpread:
     outside: np.ndarray  # (ny, nx) bool
     uncertainty: float
     seed: int
+    success: str = "settled"  # the loop's criterion: "settled" (ideal) or "balanced" (rig)
 
     @property
     def robust_fraction(self) -> float:
@@ -209,7 +252,8 @@ class RoaSpread:
 
     def to_dict(self) -> dict:
         """Plain values: the axes, the fractions, and the per-plant settled fractions."""
-        return {"controller": self.controller, "uncertainty": self.uncertainty,
+        return {"controller": self.controller, "success": self.success,
+                "uncertainty": self.uncertainty,
                 "seed": self.seed, "plants": int(self.per_plant.size),
                 "x": {"name": self.x_axis.name, "values": self.x_axis.values.tolist()},
                 "y": {"name": self.y_axis.name, "values": self.y_axis.values.tolist()},
@@ -222,7 +266,7 @@ class RoaSpread:
 def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
                     y_axis: GridAxis, *, n_plants: int, uncertainty: float, seed: int = 0,
                     t_final: float | None = None, dt: float = 1e-4,
-                    progress=None) -> list[RoaSpread]:
+                    progress=None, loop=None) -> list[RoaSpread]:
     """The grid repeated on ``n_plants`` plants drawn like the Monte Carlo study's (every
     uncertain parameter uniform within +-``uncertainty``, run i from its own stream), the
     scenario's disturbance on each, the controller built on the nominal plant."""
@@ -241,8 +285,13 @@ def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
     fields = tuple(model.uncertain_fields)
     factors = draw_factors(fields, range(n_plants), level=uncertainty, seed=seed,
                            n_total=n_plants)
-    plants = [nominal.perturbed(**dict(zip(fields, f.tolist(), strict=True))) for f in factors]
     tf = t_final if t_final is not None else sc.t_final
+    if loop is not None and loop.name == "rig":
+        loop.check_entry(entry)
+    plants, kw, crit = _loop_batch(loop, entry, nominal,
+                                   [dict(zip(fields, f.tolist(), strict=True)) for f in factors],
+                                   seed, sc, tf, dt)
+    rig_kw = {k: v for k, v in kw.items() if k != "stop_on_settle"}
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
     idx = np.flatnonzero(inside)
     out = []
@@ -250,14 +299,18 @@ def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
         settled = np.zeros((n_plants, X.size), bool)
         if idx.size:
             batch_plants = [p for p in plants for _ in range(idx.size)]
+            # each plant's rig parts repeated over the grid, like its plant
+            per_run = {k: ([v for v in vals for _ in range(idx.size)] if isinstance(vals, list)
+                           else vals) for k, vals in rig_kw.items()}
             t = simulate(batch_plants, ctrl, np.tile(x0[idx], (n_plants, 1)), t_final=tf,
-                         dt=dt, stop_on_settle=True, disturbance=[dist] * len(batch_plants))
-            settled[:, idx] = np.asarray(t["settled"], bool).reshape(n_plants, idx.size)
+                         dt=dt, stop_on_settle=crit == "settled",
+                         disturbance=[dist] * len(batch_plants), **per_run)
+            settled[:, idx] = np.asarray(t[crit], bool).reshape(n_plants, idx.size)
         if progress:
             progress.advance(n_plants * X.size, f"{n_plants} plants, {name}")
         out.append(RoaSpread(name, x_axis, y_axis, settled.mean(axis=0).reshape(X.shape),
                              settled.mean(axis=1), ~inside.reshape(X.shape),
-                             float(uncertainty), int(seed)))
+                             float(uncertainty), int(seed), success=crit))
     return out
 
 
@@ -290,11 +343,11 @@ def plot_roa_spread(spreads: list[RoaSpread], path, *, title: str, units: dict,
             ax.contour(fx, fy, mask, levels=[0.5], colors="k", linewidths=1.2)
         _frame(ax, m, units, boundary)
         pp = m.per_plant
-        ax.set_title(f"{m.controller}: {100 * m.robust_fraction:.1f} % on all {pp.size} "
+        ax.set_title(f"{m.controller}: {100 * m.robust_fraction:.1f} % {m.success} on all {pp.size} "
                      f"plants\n(per plant {100 * pp.min():.0f}-{100 * pp.max():.0f} %)",
                      fontsize=9)
-    fig.colorbar(im, ax=axes[0].tolist(), label="sampled plants that settle (%); black: "
-                 "settles on all")
+    word = spreads[0].success if spreads else "settled"
+    fig.colorbar(im, ax=axes[0].tolist(), label=f"sampled plants {word} (%); black: on all")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -24,11 +24,27 @@ generator. The built-in criteria:
 Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
 own perturbation and disturbance are not used), the controller built on the nominal plant,
 the horizon 15 s.
-**Success** is the same for every controller and criterion: the run *settled* (every
-position coordinate within 1e-3 of zero from its settling time to the end of the run, for
-at least 1 s) within the horizon, with no divergence. Pulse runs run to the horizon, so a
-run settled before a pulse and knocked out by it counts as not settled. A criterion's
-score is its fraction of successful runs; the overall score is the mean of the criteria's.
+
+**Success** is the same for every controller, and each criterion says which: the
+parameters, the initial angle and the pulses ask that the run *settled* (every position
+coordinate within 1e-3 of zero from its settling time to the end of the run, for at least
+1 s) within the horizon, with no divergence. Noise, delay and the actuator's lag leave
+every controller a residual motion of the order of the noise, so for them success is
+*balanced*: the run reached the horizon and the pendulum stayed within 0.05 rad of upright
+over its last second (the final-state tolerance by which the DFKI benchmark judges its
+noise and delay criteria, for the same reason); each row reports beside it the residual
+(``balance_residual_<state>``) and the effort (``control_energy``). Pulse runs run to the
+horizon, so a run settled before a pulse and knocked out by it counts as not settled. A
+criterion's score is its fraction of successful runs; the overall score is the mean of the
+criteria's.
+
+With ``loop`` a :class:`~underact.loops.RigLoop` (``robustness --loop rig``) every run is
+in the rig's loop on its nominal unit (the damped rigid plant, encoders, filters, the held
+output, the DC motor and its amplifier; no spread: each criterion moves one thing), and
+success is *balanced* for every criterion. There the noise criterion adds Gaussian noise
+to the encoder readings, the delay criterion samples the whole loop (sensors and hold) at
+period T from the rig's own up to ``delay_max`` with one sample of delay, and the
+actuator's lag sits between the held command and the motor.
 
 A criterion of your own is one call: ``register_criterion(name, factory)``, where
 ``factory(ctx)`` returns a :class:`Criterion` (or a list of them) for a
@@ -37,6 +53,7 @@ A criterion of your own is one call: ``register_criterion(name, factory)``, wher
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import zlib
@@ -57,10 +74,14 @@ from .tune import wilson_interval
 
 __all__ = ["SuiteContext", "RunSetup", "Criterion", "CRITERIA", "register_criterion",
            "criterion_names", "build_criteria", "run_suite", "SuiteResult", "plot_suite",
-           "SUCCESS"]
+           "SUCCESS", "SUCCESS_RIG"]
 
-SUCCESS = ("settled: every position within 1e-3 of zero from the settling time to the end "
-           "of the run, for at least 1 s, within the horizon, without divergence")
+SUCCESS = ("parameters, initial angle, pulses: settled (every position within 1e-3 of zero "
+           "from the settling time to the end of the run, for at least 1 s, within the "
+           "horizon, without divergence); noise, delay, actuator: balanced (the pendulum "
+           "within 0.05 rad of upright over the last second of the horizon)")
+SUCCESS_RIG = ("balanced: the run reached the horizon without diverging and the pendulum "
+               "stayed within 0.05 rad of upright over its last second (every criterion)")
 
 
 @dataclass(frozen=True)
@@ -80,6 +101,7 @@ class SuiteContext:
     delay_max: float = 0.02  # s: the delay criterion's largest sample period
     lag_max: float = 0.05  # s: the actuator criterion's largest time constant
     dt: float = 1e-4
+    loop: object = None  # None (ideal) or the RigLoop every run is in
 
     @property
     def unactuated(self) -> int:
@@ -99,6 +121,7 @@ class RunSetup:
     elements: tuple = ()
     sensor: object = None
     stop_on_settle: bool = True
+    loop: object = None  # on the rig: this run's own RigLoop (e.g. noisier), None: the suite's
 
 
 @dataclass(frozen=True)
@@ -113,6 +136,7 @@ class Criterion:
     levels: tuple
     repetitions: int
     setup: Callable = field(repr=False)
+    success: str = "settled"  # the column that judges a run: "settled" or "balanced"
 
 
 CRITERIA: dict[str, Callable] = {}
@@ -184,11 +208,14 @@ def _noise(ctx: SuiteContext) -> Criterion:
     dt = ctx.dt
 
     def setup(level, rng):
+        if ctx.loop is not None:  # the rig: noise on its encoders' readings
+            return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
+                            loop=dataclasses.replace(ctx.loop, noise_std=(level, level)))
         s = LabSensors(period=dt, velocity_bandwidth=(0.0, 0.0), noise_std=(level, level),
                        seed=int(rng.integers(0, 2**53)))
         return RunSetup(plant=ctx.nominal, x0=ctx.x0, sensor=s, stop_on_settle=False)
     return Criterion("noise", "Gaussian noise on both position readings", "noise std (rad "
-                     "or m)", levels, ctx.repetitions, setup)
+                     "or m)", levels, ctx.repetitions, setup, success="balanced")
 
 
 def _delay(ctx: SuiteContext) -> Criterion:
@@ -196,14 +223,18 @@ def _delay(ctx: SuiteContext) -> Criterion:
     applied one period late (a lag of 1.5 T on average); T at 21 levels up to delay_max."""
     from ..elements.zero_order_hold import ZeroOrderHold
 
-    steps = np.unique(np.rint(np.linspace(1, ctx.delay_max / ctx.dt, ctx.n_levels)))
+    first = 1 if ctx.loop is None else round(ctx.loop.period(ctx.dt) / ctx.dt)
+    steps = np.unique(np.rint(np.linspace(first, ctx.delay_max / ctx.dt, ctx.n_levels)))
     levels = tuple(float(k * ctx.dt) for k in steps)
 
     def setup(level, rng):
-        return RunSetup(plant=ctx.nominal, x0=ctx.x0,
+        if ctx.loop is not None:  # the rig: the whole loop sampled at T, one sample late
+            return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
+                            loop=dataclasses.replace(ctx.loop, rate=1.0 / level, delay=1))
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
                         elements=(ZeroOrderHold(level, delay=1),))
     return Criterion("delay", "sampled at period T, applied one sample late",
-                     "sample period T (s)", levels, 1, setup)
+                     "sample period T (s)", levels, 1, setup, success="balanced")
 
 
 def _actuator(ctx: SuiteContext) -> Criterion:
@@ -214,9 +245,10 @@ def _actuator(ctx: SuiteContext) -> Criterion:
     levels = tuple(np.linspace(ctx.lag_max / ctx.n_levels, ctx.lag_max, ctx.n_levels).tolist())
 
     def setup(level, rng):
-        return RunSetup(plant=ctx.nominal, x0=ctx.x0, elements=(FirstOrderLag(level),))
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, elements=(FirstOrderLag(level),),
+                        stop_on_settle=False)
     return Criterion("actuator", "first-order torque response u' = (u_cmd - u)/tau",
-                     "tau (s)", levels, 1, setup)
+                     "tau (s)", levels, 1, setup, success="balanced")
 
 
 register_criterion("parameters", _parameter_criteria)
@@ -253,27 +285,41 @@ class SuiteResult:
         """Per (criterion, controller): runs, successes, score with its Wilson 95 % interval;
         then per controller the overall score (mean of its criteria's scores)."""
         rows = []
-        g = self.runs.groupby(["criterion", "controller"], sort=False)["settled"]
-        counts = {k: (int(v.sum()), int(v.size)) for k, v in g}
+        df = self.runs
+        g = df.groupby(["criterion", "controller"], sort=False)
+        counts = {k: (int(v["success"].sum()), int(v["success"].size)) for k, v in g}
+        groups = dict(iter(g))
+        q_u = [c for c in df.columns if c.startswith("balance_residual_")][-1]
         for c in self.criteria:
             for name in self.controllers:
                 k, n = counts[(c.name, name)]
                 lo, hi = wilson_interval(k, n)
+                ok = groups[(c.name, name)]
+                ok = ok[ok["success"].astype(bool)]
+
+                def median(col, ok=ok):
+                    v = ok[col].to_numpy(float)
+                    v = v[np.isfinite(v)]
+                    return float(np.median(v)) if v.size else None
                 rows.append({"criterion": c.name, "controller": name, "runs": n,
+                             "success": c.success if self.config.get("loop", {}).get(
+                                 "name", "ideal") == "ideal" else "balanced",
                              "settled": k, "score": k / n, "wilson_low": lo,
-                             "wilson_high": hi})
+                             "wilson_high": hi, "median_residual_q_u": median(q_u),
+                             "median_control_energy": median("control_energy")})
         for name in self.controllers:
             s = [r["score"] for r in rows if r["controller"] == name]
-            rows.append({"criterion": "overall", "controller": name,
+            rows.append({"criterion": "overall", "controller": name, "success": "mean",
                          "runs": int(sum(counts[(c.name, name)][1] for c in self.criteria)),
                          "settled": int(sum(counts[(c.name, name)][0] for c in self.criteria)),
-                         "score": float(np.mean(s)), "wilson_low": None, "wilson_high": None})
+                         "score": float(np.mean(s)), "wilson_low": None, "wilson_high": None,
+                         "median_residual_q_u": None, "median_control_energy": None})
         return rows
 
     def level_table(self):
-        """Per (criterion, level, controller): the fraction of runs that settled."""
+        """Per (criterion, level, controller): the fraction of runs that succeeded."""
         df = self.runs
-        return (df.groupby(["criterion", "level", "controller"], sort=False)["settled"]
+        return (df.groupby(["criterion", "level", "controller"], sort=False)["success"]
                 .mean().rename("success").reset_index())
 
 
@@ -287,9 +333,10 @@ def _rng(seed: int, criterion: str, i_level: int, rep: int) -> np.random.Generat
 def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criteria=None,
               n_levels: int = 21, repetitions: int = 5, pulse_max: float = 3.0,
               seed: int = 0, t_final: float = 15.0, dt: float = 1e-4,
-              progress=None) -> SuiteResult:
+              progress=None, loop=None) -> SuiteResult:
     """Run every criterion at every level for every controller (the same setups for every
-    controller: a paired comparison). ``progress``: a RunProgress or None."""
+    controller: a paired comparison). ``progress``: a RunProgress or None. ``loop``: None
+    or an IdealLoop (the ideal loop), or a RigLoop (the module docstring)."""
     import pandas as pd
 
     if not controllers:
@@ -307,16 +354,33 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     nominal = entry.params()
     model = plant_for(nominal)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
-    ctx = SuiteContext(plant, nominal, model, tuple(sc.x0), float(t_final), n_levels,
-                       repetitions, float(pulse_max), dt=float(dt))
+    rig = loop is not None and loop.name == "rig"
+    if rig:
+        from ..elements.dc_motor import DCMotor
+
+        loop = dataclasses.replace(loop, spread=False)  # the nominal unit
+        loop.check_entry(entry)
+        loop.period(dt)
+    else:
+        loop = None
+    # on the rig every criterion moves the rig's true plant: the damped rigid body
+    true_nominal = loop.true_nominal(entry) if rig else nominal
+    ctx = SuiteContext(plant, true_nominal, model, tuple(sc.x0), float(t_final), n_levels,
+                       repetitions, float(pulse_max), dt=float(dt), loop=loop)
     crits = build_criteria(ctx, criteria)
-    setups = {}
+    setups, sensor_seeds = {}, {}
     for c in crits:
-        lst = []
+        lst, seeds_c = [], []
         for i, lv in enumerate(c.levels):
             for r in range(c.repetitions):
-                lst.append((i, float(lv), r, c.setup(lv, _rng(seed, c.name, i, r))))
-        setups[c.name] = lst
+                rng = _rng(seed, c.name, i, r)
+                lst.append((i, float(lv), r, c.setup(lv, rng)))
+                seeds_c.append(int(rng.integers(0, 2**52)))  # the rig's noise, after setup's
+        setups[c.name], sensor_seeds[c.name] = lst, seeds_c
+    rig_obs = loop.observers(entry) if rig else None
+    if not rig:
+        from ..observers.rig import Balanced
+        from ..observers.standard import default_observers
     total = len(ctrls) * sum(len(v) for v in setups.values())
     if progress:
         progress.start(total)
@@ -333,16 +397,27 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
         sensor = None if sensor[0] is None else sensor
         plants = [s.plant for _, _, _, s in lst]
         x0s = np.array([s.x0 for _, _, _, s in lst], float)
+        kw = {}
+        if rig:  # each run's sensor and hold from its loop, the motor last
+            lps = [s.loop or loop for _, _, _, s in lst]
+            sensor = [lp.sensor(entry, dt, sd) for lp, sd in zip(lps, sensor_seeds[c.name],
+                                                                  strict=True)]
+            kw = {"elements": [(lp.hold(dt), *s.elements, DCMotor(entry.motor))
+                               for lp, (_, _, _, s) in zip(lps, lst, strict=True)],
+                  "observers": rig_obs}
+        else:
+            kw = {"observers": default_observers(stop_on_settle=stop_flag) + (Balanced(),)}
         for name, ctrl in zip(controllers, ctrls, strict=True):
             # each run's own elements (their parameters may differ between levels)
-            run_ctrls = [Wrapped(ctrl, *s.elements) if s.elements else ctrl
-                         for _, _, _, s in lst]
+            run_ctrls = ctrl if rig else [Wrapped(ctrl, *s.elements) if s.elements else ctrl
+                                          for _, _, _, s in lst]
             try:  # one batch, one kernel: simulate checks the runs' part types agree
                 table = simulate(plants, run_ctrls, x0s, disturbance=dist, sensor=sensor,
-                                 t_final=t_final, dt=dt, stop_on_settle=stop_flag, seeds=seed)
+                                 t_final=t_final, dt=dt, seeds=seed, **kw)
             except ConfigError as exc:
                 raise ConfigError(f"criterion {c.name}: {exc}") from None
             df = table.to_pandas()
+            df["success"] = df["balanced" if rig else c.success].astype(bool)
             df["criterion"] = c.name
             df["level_index"] = [i for i, _, _, _ in lst]
             df["level"] = [lv for _, lv, _, _ in lst]
@@ -359,8 +434,11 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     config = {"version": __version__, "plant": plant, "scenario": scenario,
               "controllers": list(controllers), "criteria": [c.name for c in crits],
               "levels": n_levels, "repetitions": repetitions, "pulse_max_mgl": pulse_max,
-              "seed": seed, "t_final": t_final, "dt": dt, "success": SUCCESS,
-              "base": "nominal plant, scenario's initial state, no scenario disturbance"}
+              "seed": seed, "t_final": t_final, "dt": dt,
+              "success": SUCCESS_RIG if rig else SUCCESS,
+              "loop": loop.to_dict() if rig else {"name": "ideal"},
+              "base": ("the rig's nominal unit (damped rigid plant)" if rig else
+                       "nominal plant") + ", scenario's initial state, no scenario disturbance"}
     return SuiteResult(runs, tuple(controllers), tuple(crits), config)
 
 
@@ -389,13 +467,14 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
         ax.bar(x, 100 * y, width, yerr=100 * np.vstack([lo, hi]), capsize=2, color=f"C{j}",
                label=name)
     ax.set_xticks(np.arange(len(crit)), crit, rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("runs settled (%)")
+    ax.set_ylabel("runs that succeeded (%)")
     ax.set_ylim(0, 122)  # headroom above 100 % for the legend, clear of the bars
     ax.set_yticks(range(0, 101, 20))
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7, ncol=len(names), loc="upper center")
-    ax.set_title(f"robustness suite on {result.config['plant']} (overall: mean of the "
-                 f"criteria)", fontsize=9)
+    where = result.config.get("loop", {}).get("name", "ideal")
+    ax.set_title(f"robustness suite on {result.config['plant']}, {where} loop (overall: mean "
+                 f"of the criteria; success per criterion in robustness.json)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path_scores, dpi=120)
     plt.close(fig)
@@ -418,7 +497,7 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         if k % ncol == 0:
-            ax.set_ylabel("settled (%)", fontsize=8)
+            ax.set_ylabel(f"{c.success if where == 'ideal' else 'balanced'} (%)", fontsize=8)
     for k in range(n, nrow * ncol):
         axes[k // ncol][k % ncol].set_visible(False)
     axes[0][0].legend(fontsize=7)

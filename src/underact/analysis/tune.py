@@ -16,6 +16,14 @@ drawn around the nominal one (each uncertain parameter times a factor uniform in
 from each scenario's initial state. The score then ranks first the lower bound of the
 Wilson 95 % interval of the success rate (100 s per unit), then the median settling time of
 the runs that settled, then the peak-|u| penalty.
+
+With ``loop`` a :class:`~underact.loops.RigLoop` (``tune --loop rig --robust``) every
+candidate runs in the rig's loop instead, on the same draws with the rig's spread, each
+scenario to its horizon: the amplifier's limit is then a hard constraint of the loop
+itself (no u_max is needed), success is ``balanced``, and the score ranks first the Wilson
+lower bound of the balanced rate (100 s per unit), then the median pendulum residual of
+the balanced runs over the last second (in units of the balance tolerance, half a point
+each). The search starts from the plant's ``hardware`` design where it has one.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from ..registry import plant_entry, random_plants
 from ..simulation.simulate import simulate
 
 __all__ = ["TuneResult", "tune", "design_from_params", "score_design", "score_robust",
+           "score_rig",
            "RobustSet", "wilson_interval"]
 
 
@@ -105,11 +114,13 @@ def design_from_params(lam: float, spread: float, gamma: float, base: FiniteTime
     return d if a_factor is None else d.with_(a_factor=float(a_factor))
 
 
-def preset_start(plant: str) -> tuple[float, float, float]:
-    """(lambda, spread, Gamma) closest to the plant's preset: the slowest pole magnitude, the
-    geometric mean ratio of the pole magnitudes, the preset's Gamma."""
+def preset_start(plant: str, preset: str = "tuned") -> tuple[float, float, float]:
+    """(lambda, spread, Gamma) closest to the plant's preset (``tuned`` or ``hardware``):
+    the slowest pole magnitude, the geometric mean ratio of the pole magnitudes, the
+    preset's Gamma."""
     entry = plant_entry(plant)
-    mags = np.sort(np.abs(np.asarray(entry.tuned_poles, dtype=np.complex128)))
+    poles = entry.hardware_poles if preset == "hardware" else entry.tuned_poles
+    mags = np.sort(np.abs(np.asarray(poles, dtype=np.complex128)))
     n = mags.size
     spread = float((mags[-1] / mags[0]) ** (1.0 / (n - 1))) if n > 1 else 2.0
     return float(mags[0]), max(spread, 1.05), float(entry.tuned_gamma)
@@ -202,11 +213,49 @@ def score_robust(design: FiniteTimeDesign, plant: str, scenarios, robust: Robust
     return score, info
 
 
+def score_rig(design: FiniteTimeDesign, plant: str, scenarios, robust: RobustSet, loop, *,
+              dt: float, t_final: float | None) -> tuple[float, dict]:
+    """Rig score of one design over the draws of ``robust`` in ``loop`` (the module
+    docstring): each scenario one batch of the same draws, the rig's spread included."""
+    from ..registry import random_factors
+
+    entry = plant_entry(plant)
+    nominal, ctrl, scs, tf = _setup(design, plant, scenarios, u_max=None, t_final=t_final,
+                                    saturate=False)
+    fields = tuple(entry.plant_class(nominal).uncertain_fields)
+    factors = random_factors(fields, robust.n_plants, spread=robust.spread, seed=robust.seed)
+    ok, res, diverged, clipped = [], [], 0, []
+    for sc in scs:
+        lr = loop.runs(entry, nominal, factors, range(robust.n_plants), seed=robust.seed,
+                       n_total=robust.n_plants, scenario=sc, t_final=tf, dt=dt)
+        batch = simulate(lr.plants, ctrl, np.asarray(sc.x0, float), sensor=lr.sensors,
+                         elements=lr.elements, observers=lr.observers, t_final=tf, dt=dt,
+                         disturbance=SineDisturbance(sc.disturbance_amplitude(nominal),
+                                                     sc.omega), seeds=robust.seed)
+        b = np.asarray(batch["balanced"], bool)
+        q_u = [c for c in batch.columns if c.startswith("balance_residual_")][-1]
+        ok.append(b)
+        res.append(np.asarray(batch[q_u], float)[b])
+        diverged += int(np.sum(batch["diverged"]))
+        clipped.append(float(np.mean(batch["saturated_fraction"])))
+    ok, res = np.concatenate(ok), np.concatenate(res)
+    k, n = int(ok.sum()), ok.size
+    low, high = wilson_interval(k, n)
+    median_res = float(np.median(res)) if k else loop.balance_tol
+    score = 100.0 * (1.0 - low) + 0.5 * median_res / loop.balance_tol
+    info = {"settled": k, "balanced": k, "runs": n, "diverged": diverged,
+            "success_rate": k / n, "wilson_low": low, "wilson_high": high,
+            "median_residual_q_u": median_res if k else None,
+            "median_settling_time_s": None, "settling_times": [None],
+            "peak_abs_u": None, "saturated_fraction": clipped, "feasible": bool(k == n)}
+    return score, info
+
+
 def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
          budget: int = 40, seed: int = 0, dt: float = 1e-4, t_final: float | None = None,
          start: tuple[float, float, float] | None = None, saturate: bool = False,
          robust: RobustSet | None = None, a_factor: float | str | None = None,
-         a_estimator: float | None = None, log=None) -> TuneResult:
+         a_estimator: float | None = None, log=None, loop=None) -> TuneResult:
     """Search (lambda, spread, Gamma), and with ``a_factor="search"`` also a_factor.
 
     ``a_factor``: None keeps the preset's value; a number fixes it; ``"search"`` (needs
@@ -223,7 +272,18 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
         raise ConfigError(f"u_max: must be finite and > 0, got {u_max!r}")
     if saturate and u_max is None:
         raise ConfigError("saturate: needs u_max")
-    base = preset_design("tuned", plant_entry(plant))
+    rig = loop is not None and loop.name == "rig"
+    if rig:
+        if robust is None:
+            raise ConfigError("--loop rig: tune needs --robust (the rig's draws it is tuned on)")
+        if u_max is not None or saturate:
+            raise ConfigError("--u-max, --saturate: not with --loop rig (the amplifier is the "
+                              "rig's limit)")
+        loop.check_entry(plant_entry(plant))
+    entry = plant_entry(plant)
+    # on the rig: from the design made for it, where the plant has one
+    base_name = "hardware" if rig and entry.hardware_poles is not None else "tuned"
+    base = preset_design(base_name, entry)
     if a_estimator is not None:
         base = base.with_(a_estimator=float(a_estimator))  # validated by the design
     search_a = isinstance(a_factor, str)
@@ -259,7 +319,9 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
             return best["score"] + 1.0  # budget spent: stop improving
         lam, spread, gamma, af = unpack(v)
         d = design_from_params(lam, spread, gamma, base, a_factor=af)
-        if robust is None:
+        if rig:
+            score, info = score_rig(d, plant, scenarios, robust, loop, dt=dt, t_final=t_final)
+        elif robust is None:
             score, info = score_design(d, plant, scenarios, u_max=u_max, dt=dt,
                                        t_final=t_final, saturate=saturate)
         else:
@@ -277,7 +339,7 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
         seen[key] = score
         return score
 
-    lam0, spread0, gamma0 = preset_start(plant) if start is None else start
+    lam0, spread0, gamma0 = (preset_start(plant, base_name) if start is None else start)
     if spread0 <= 1:
         raise ConfigError(f"start spread: must be > 1 for the search, got {spread0!r}")
     v0 = np.array([math.log(lam0), math.log(spread0 - 1.0), math.log10(gamma0)]

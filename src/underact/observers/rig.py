@@ -28,29 +28,13 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
-from .standard import ObserverBase
+from .standard import ObserverBase, _resid_start, _resid_update
 
 __all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW"]
 
 NAN = math.nan
 BALANCE_TOL = 0.05  # rad, about 3 degrees
 BALANCE_WINDOW = 1.0  # s
-
-
-@hook
-def _bal_start(acc, p, t, X, u, u_cmd, flag):
-    for j in range(int(p[1])):
-        acc[j] = 0.0
-
-
-@hook
-def _bal_update(acc, p, t, dt, X, u, u_cmd, flag):
-    if t >= p[0]:  # p[0]: start of the window
-        for j in range(int(p[1])):
-            v = abs(X[int(p[2 + j])])
-            if v > acc[j]:
-                acc[j] = v
-    return False
 
 
 @register_kind
@@ -61,7 +45,8 @@ class Balanced(ObserverBase):
 
     tol: float = BALANCE_TOL  # rad
     window: float = BALANCE_WINDOW  # s
-    hooks = Hooks({"start": _bal_start, "update": _bal_update})
+    # the residual's accumulators over the same window layout: max |q| per position
+    hooks = Hooks({"start": _resid_start, "update": _resid_update})
     kind = "balanced"
 
     def __post_init__(self) -> None:

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..elements.dc_motor import MotorParams
-from ..loops import RigRange
+from ..loops import MOTOR_SPREAD, RigRange
 from ..parts import Hooks, check_real, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
 from .base import ManipulatorPlant, fields_dict, perturbed_copy
@@ -323,9 +323,7 @@ register_plant(PlantEntry(
     # `python examples/hardware_sweep.py --plant cart-pole`: 40/40 under the realistic loop
     hardware_poles=tuple(-1.0 * 2.5**k for k in (3, 2, 1, 0)),
     rig_spread=(
-        RigRange("motor", "Rm", 0.9, 1.25, source="a +-10 % winding tolerance and copper's "
-                 "+0.39 %/K up to 40 K warm: an engineering estimate"),
-        RigRange("motor", "kt", 0.9, 1.1, source="+-10 % on kt = km: an engineering estimate"),
+        *MOTOR_SPREAD,
         RigRange("plant", "B_eq", 4.3, 5.4, mode="value",
                  source="the cart's viscous damping, N s/m: Quanser's config_ip02.m gives 4.3 "
                         "without and 5.4 with the extra weight"),

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..elements.dc_motor import MotorParams
 from ..errors import ConfigError
-from ..loops import RigRange
+from ..loops import MOTOR_SPREAD, RigRange
 from ..parts import Hooks, field_index, hook, pack
 from ..registry import PlantEntry, Scenario, register_kind, register_params_type, register_plant
 from .base import ManipulatorPlant, fields_dict, perturbed_copy
@@ -344,14 +344,9 @@ SCENARIOS = {
 
 register_params_type(RotaryPendulumParams, RotaryPendulum)
 
-# what differs between two units of a motor-driven lab plant (the rig loop's spread)
-_RM = RigRange("motor", "Rm", 0.9, 1.25, source="a +-10 % winding tolerance, and copper's "
-               "+0.39 %/K for a winding up to 40 K above 20 C: an engineering estimate, no "
-               "unit's spread is published")
-_KT = RigRange("motor", "kt", 0.9, 1.1, source="+-10 % on the torque and back-EMF constant "
-               "(one constant in SI units): an engineering estimate")
+# what differs between two units (the rig loop's spread)
 QUBE_RIG_SPREAD = (
-    _RM, _KT,
+    *MOTOR_SPREAD,
     RigRange("plant", "Dr", 5e-6, 1.5e-3, mode="value", law="log-uniform",
              source="arm damping, N m s/rad: 5e-6 identified on a real QUBE-Servo 2 "
                     "(SimuRLacra), 2.7e-4 (gym_brt), 1.5e-3 (Quanser's qube2_rotpen_param.m)"),
@@ -364,7 +359,7 @@ QUBE_RIG_SPREAD = (
                     "docs/model.md)"),
 )
 ROTPEN_RIG_SPREAD = (
-    _RM, _KT,
+    *MOTOR_SPREAD,
     RigRange("plant", "Dr", 0.5, 2.0, law="log-uniform",
              source="arm damping Br = 0.0024 (SRV02 / ROTPEN manual) within a factor 2: an "
                     "estimate, no second identification is published"),
