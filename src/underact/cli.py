@@ -837,7 +837,7 @@ def cmd_tune(args) -> int:
         a_factor = "search"
     if a_factor == "search" and robust is None:
         raise UnderactError("--a-factor: 'search' needs --robust (the set it is searched over)")
-    loop = _loop_from_args(args)
+    loop = _loop_from_args(args)  # before the search: the rig's options checked first
     if loop.name == "rig" and args.a_factor is None:
         a_factor = None  # the hardware design's a_factor, adapted by its estimator
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,
@@ -849,8 +849,10 @@ def cmd_tune(args) -> int:
           f"spread = {p['spread']:.4g}, Gamma = {p['gamma']:.3g}, a_factor = "
           f"{p['a_factor']:.4g}, a_estimator = {res.design.a_estimator:g} 1/s; beta = "
           f"{[round(b, 4) for b in res.design.beta]}")
+    why = ("not every draw balanced" if loop.name == "rig"
+           else "a run failed to settle or exceeded u_max")
     print(f"score {res.score:.4g} (start {res.start_score:.4g}); "
-          f"{'feasible' if res.feasible else 'NOT feasible (a run failed to settle or exceeded u_max)'}")
+          f"{'feasible' if res.feasible else f'NOT feasible ({why})'}")
     if not res.feasible and args.t_final is not None:
         _hint_short_horizon(False, False, args.t_final)
     best = min(res.history, key=lambda h: h["score"])
