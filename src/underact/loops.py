@@ -182,6 +182,7 @@ class RigLoop(_LoopBase):
     velocity_bandwidth: tuple = (50.0, 100.0)  # 1/s
     spread: bool = True  # the entry's rig_spread drawn per run
     balance_tol: float = 0.05  # rad
+    velocity_noise_std: tuple = (0.0, 0.0)  # on the velocity estimates (rad/s or m/s)
     name = "rig"
     success = "balanced"
 
@@ -191,7 +192,7 @@ class RigLoop(_LoopBase):
             raise ConfigError(f"--rate: must be finite and > 0 (Hz), got {self.rate!r}")
         if self.delay not in (0, 1):
             raise ConfigError(f"--delay: must be 0 or 1 sample, got {self.delay!r}")
-        for name in ("noise_std", "velocity_bandwidth"):
+        for name in ("noise_std", "velocity_bandwidth", "velocity_noise_std"):
             v = tuple(getattr(self, name))
             if len(v) != 2 or not all(isinstance(a, (int, float)) and math.isfinite(a)
                                       and a >= 0 for a in v):
@@ -224,7 +225,8 @@ class RigLoop(_LoopBase):
 
         return LabSensors(period=self.period(dt), resolution=tuple(entry.encoder_resolution),
                           velocity_bandwidth=self.velocity_bandwidth,
-                          noise_std=self.noise_std, seed=int(seed))
+                          noise_std=self.noise_std, seed=int(seed),
+                          velocity_noise_std=self.velocity_noise_std)
 
     def hold(self, dt: float):
         """The zero-order hold at the sample rate."""
@@ -299,7 +301,8 @@ class RigLoop(_LoopBase):
         return {"name": self.name, "rate": self.rate, "delay": self.delay,
                 "noise_std": list(self.noise_std),
                 "velocity_bandwidth": list(self.velocity_bandwidth), "spread": self.spread,
-                "balance_tol": self.balance_tol}
+                "balance_tol": self.balance_tol,
+                "velocity_noise_std": list(self.velocity_noise_std)}
 
 
 def make_loop(name: str, **options):
@@ -322,4 +325,5 @@ def loop_from_dict(d: dict | None):
     if name == "rig":
         d["noise_std"] = tuple(d.get("noise_std", (0.0, 0.0)))
         d["velocity_bandwidth"] = tuple(d.get("velocity_bandwidth", (50.0, 100.0)))
+        d["velocity_noise_std"] = tuple(d.get("velocity_noise_std", (0.0, 0.0)))
     return make_loop(name, **d)

@@ -63,7 +63,8 @@ def test_suite_runs_every_criterion_on_paired_setups(small):
     nom = ua.plant_params("qube-servo-2")
     names = [c.name for c in small.criteria]
     assert names == [f"param:{f}" for f in ("m", "l", "J", "L", "I")] + [
-        "initial-angle", "pulses", "noise", "delay", "actuator"]
+        "initial-angle", "pulses", "noise", "delay", "actuator", "velocity-noise",
+        "torque-noise", "torque-response"]
     counts = df.groupby(["criterion", "controller"]).size()
     assert counts[("pulses", "tuned")] == 6 and counts[("param:m", "tuned")] == 3
     # one parameter moves, every other stays nominal
@@ -100,7 +101,20 @@ def test_scores_are_the_settled_fractions(small):
             wilson_interval(int(g["success"].sum()), len(g)))
     # noise, delay and the actuator's lag are judged by the final state, the rest by settling
     crit = {r["criterion"]: r["success"] for r in sc if r["controller"] == "tuned"}
-    assert {c for c, v in crit.items() if v == "balanced"} == {"noise", "delay", "actuator"}
+    assert {c for c, v in crit.items() if v == "balanced"} == {
+        "noise", "delay", "actuator", "velocity-noise", "torque-noise", "torque-response"}
+    # the DFKI criteria's levels and parts
+    cfg = {c: [json.loads(x) for x in df[(df.criterion == c) & (df.controller == "tuned")][
+        "run_config"]] for c in ("velocity-noise", "torque-noise", "torque-response")}
+    assert [c["sensor"]["velocity_noise_std"][1] for c in cfg["velocity-noise"]] == \
+        pytest.approx([0, 0, 0.25, 0.25, 0.5, 0.5])
+    nom = ua.plant_params("qube-servo-2")
+    assert [e["kind"] for c in cfg["torque-noise"] for e in c["elements"]] == \
+        ["torque-noise"] * 6
+    assert [c["elements"][0]["std"] for c in cfg["torque-noise"]] == pytest.approx(
+        [0, 0, 0.5 * nom.mgl, 0.5 * nom.mgl, nom.mgl, nom.mgl])
+    assert [c["elements"][0]["k"] for c in cfg["torque-response"]] == pytest.approx(
+        [0.1, 1.05, 2.0])
     # the large-angle starts separate them: backstepping leaves the domain from 81 degrees
     ia = {r["controller"]: r["score"] for r in sc if r["criterion"] == "initial-angle"}
     assert ia["tuned"] > ia["backstepping"]

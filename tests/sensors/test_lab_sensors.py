@@ -67,6 +67,30 @@ def test_noise_is_standard_normal_and_fixed_by_its_seed():
     assert np.mean(y[:, 0]) == pytest.approx(0.01, abs=1e-4)
 
 
+def test_velocity_noise_is_added_after_the_filter():
+    """The estimates carry std * n (channels 2, 3 of the seed's generator) on top of the clean
+    filter, whose recursion runs on the readings alone: the same readings and, with the
+    noise taken off, the same estimates as without it."""
+    res = 2 * math.pi / 2048
+    kw = {"period": 1e-3, "resolution": (res, res), "velocity_bandwidth": (50.0, 100.0),
+          "seed": 5}
+    clean = LabSensors(**kw)
+    noisy = LabSensors(**kw, velocity_noise_std=(0.2, 0.5))
+    dt = 1e-4
+    t = np.arange(0, 0.5, dt)
+    xs = np.stack([0.3 * np.sin(3 * t), 0.9 * np.cos(3 * t), 0.1 * t, np.full_like(t, 0.1)],
+                  axis=1)
+    a, b = measure_sequence(clean, xs, dt), measure_sequence(noisy, xs, dt)
+    assert np.array_equal(a[:, [0, 2]], b[:, [0, 2]])  # the readings do not change
+    for k in range(0, t.size, 10):  # every sample instant
+        j = k // 10
+        assert b[k, 1] == pytest.approx(a[k, 1] + 0.2 * normal_draw(5, j, 2), abs=1e-13)
+        assert b[k, 3] == pytest.approx(a[k, 3] + 0.5 * normal_draw(5, j, 3), abs=1e-13)
+    assert LabSensors.from_dict(noisy.to_dict()) == noisy
+    old = {k: v for k, v in clean.to_dict().items() if k != "velocity_noise_std"}
+    assert LabSensors.from_dict(old) == clean  # a configuration saved before the option
+
+
 def test_exact_sensor_at_every_step_is_the_ideal_loop():
     """No quantization, true velocities, sampled at every step: the controller sees the
     state at the step's start instead of at each RK4 stage; with a hold on u at every

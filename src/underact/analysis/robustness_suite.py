@@ -19,7 +19,15 @@ generator. The built-in criteria:
 - ``delay``: the controller sampled at period T and applied one sample late
   (``ZeroOrderHold(T, delay=1)``), T from one step to ``delay_max`` (20 ms);
 - ``actuator``: a first-order torque response u' = (u_cmd - u)/tau (``FirstOrderLag``),
-  tau up to ``lag_max`` (50 ms).
+  tau up to ``lag_max`` (50 ms);
+- the DFKI benchmark's criteria (``robustness_v2``) the others lack: ``velocity-noise``
+  (Gaussian noise on both velocity estimates, std 0 to 0.5 rad/s), ``torque-noise``
+  (Gaussian noise on the torque drawn every 2 ms and held, std 0 to 1 m g l; the
+  benchmark's 1.1 N m is about its pendulum's m g l) and ``torque-response``
+  (tau_k = tau_{k-1} + k (tau_des - tau_{k-1}) every 2 ms, k from 0.1 to 2:
+  :class:`~underact.elements.torque_response.TorqueResponse`). Its damping and Coulomb
+  friction variations are not here: the plants' damping is the rig's spread
+  (:mod:`underact.loops`), and no source gives these units' Coulomb friction.
 
 Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
 own perturbation and disturbance are not used), the controller built on the nominal plant,
@@ -28,8 +36,9 @@ the horizon 15 s.
 **Success** is the same for every controller, and each criterion says which: the
 parameters, the initial angle and the pulses ask that the run *settled* (every position
 coordinate within 1e-3 of zero from its settling time to the end of the run, for at least
-1 s) within the horizon, with no divergence. Noise, delay and the actuator's lag leave
-every controller a residual motion of the order of the noise, so for them success is
+1 s) within the horizon, with no divergence. Noise (on positions, velocities or the
+torque), delay and the actuators (lag, step response) leave every controller a residual
+motion of the order of the noise, so for them success is
 *balanced*: the run reached the horizon and the pendulum stayed within 0.05 rad of upright
 over its last second (the final-state tolerance by which the DFKI benchmark judges its
 noise and delay criteria, for the same reason); each row reports beside it the residual
@@ -100,6 +109,9 @@ class SuiteContext:
     noise_max: float = 0.01  # rad (or m): the noise criterion's largest std
     delay_max: float = 0.02  # s: the delay criterion's largest sample period
     lag_max: float = 0.05  # s: the actuator criterion's largest time constant
+    velocity_noise_max: float = 0.5  # rad/s (m/s): the DFKI benchmark's largest
+    torque_noise_max: float = 1.0  # m g l: the torque noise's largest std
+    control_period: float = 0.002  # s: the DFKI benchmark's control step (torque criteria)
     dt: float = 1e-4
     loop: object = None  # None (ideal) or the RigLoop every run is in
 
@@ -251,12 +263,67 @@ def _actuator(ctx: SuiteContext) -> Criterion:
                      "tau (s)", levels, 1, setup, success="balanced")
 
 
+def _velocity_noise(ctx: SuiteContext) -> Criterion:
+    """Gaussian noise on both velocity estimates, std 0 to ``velocity_noise_max`` (the DFKI
+    benchmark's 0 to 0.5), read every step in the ideal loop (true positions and
+    velocities plus the noise), on the rig's filtered estimates on the rig."""
+    from ..sensors.lab import LabSensors
+
+    levels = tuple(np.linspace(0.0, ctx.velocity_noise_max, ctx.n_levels).tolist())
+
+    def setup(level, rng):
+        if ctx.loop is not None:
+            return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
+                            loop=dataclasses.replace(ctx.loop,
+                                                     velocity_noise_std=(level, level)))
+        s = LabSensors(period=ctx.dt, velocity_bandwidth=(0.0, 0.0),
+                       velocity_noise_std=(level, level), seed=int(rng.integers(0, 2**53)))
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, sensor=s, stop_on_settle=False)
+    return Criterion("velocity-noise", "Gaussian noise on both velocity estimates",
+                     "noise std (rad/s or m/s)", levels, ctx.repetitions, setup,
+                     success="balanced")
+
+
+def _torque_noise(ctx: SuiteContext) -> Criterion:
+    """Gaussian noise on the torque, drawn every 2 ms (the DFKI benchmark's control step)
+    and held, std 0 to ``torque_noise_max`` times m g l (the plant's disturbance scale;
+    the benchmark's 1.1 N m is about its pendulum's m g l)."""
+    from ..elements.torque_noise import TorqueNoise
+
+    scale = float(ctx.nominal.disturbance_scale)
+    levels = tuple(np.linspace(0.0, ctx.torque_noise_max, ctx.n_levels).tolist())
+
+    def setup(level, rng):
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
+                        elements=(TorqueNoise(ctx.control_period, level * scale,
+                                              seed=int(rng.integers(0, 2**53))),))
+    return Criterion("torque-noise", "Gaussian noise on the torque, held over 2 ms",
+                     "noise std (m g l)", levels, ctx.repetitions, setup, success="balanced")
+
+
+def _torque_response(ctx: SuiteContext) -> Criterion:
+    """The DFKI benchmark's torque step response tau_k = tau_{k-1} + k (tau_des -
+    tau_{k-1}) every 2 ms, k from 0.1 to 2."""
+    from ..elements.torque_response import TorqueResponse
+
+    levels = tuple(np.linspace(0.1, 2.0, ctx.n_levels).tolist())
+
+    def setup(level, rng):
+        return RunSetup(plant=ctx.nominal, x0=ctx.x0, stop_on_settle=False,
+                        elements=(TorqueResponse(ctx.control_period, level),))
+    return Criterion("torque-response", "tau_k = tau_{k-1} + k (tau_des - tau_{k-1}) every "
+                     "2 ms", "k", levels, 1, setup, success="balanced")
+
+
 register_criterion("parameters", _parameter_criteria)
 register_criterion("initial-angle", _initial_angle)
 register_criterion("pulses", _pulses)
 register_criterion("noise", _noise)
 register_criterion("delay", _delay)
 register_criterion("actuator", _actuator)
+register_criterion("velocity-noise", _velocity_noise)
+register_criterion("torque-noise", _torque_noise)
+register_criterion("torque-response", _torque_response)
 
 
 def build_criteria(ctx: SuiteContext, names=None) -> list[Criterion]:

@@ -19,7 +19,17 @@ from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
 
-__all__ = ["ZeroOrderHold"]
+__all__ = ["ZeroOrderHold", "sample_steps"]
+
+
+def sample_steps(period: float, dt: float, what: str = "zero-order-hold period") -> int:
+    """``period`` in integration steps of ``dt`` (s); a ConfigError naming ``what`` unless
+    the period is a whole number (>= 1) of steps."""
+    m = round(period / dt)
+    if m < 1 or not math.isclose(m * dt, period, rel_tol=1e-9):
+        raise ConfigError(f"{what}: must be a whole number of steps dt = {dt:g} s, got "
+                          f"{period:g} s")
+    return int(m)
 
 
 @hook
@@ -59,11 +69,7 @@ class ZeroOrderHold:
     def steps_per_sample(self, dt: float) -> int:
         """The period in integration steps of ``dt`` (s); a ConfigError unless the period is
         a whole number (>= 1) of steps."""
-        m = round(self.period / dt)
-        if m < 1 or not math.isclose(m * dt, self.period, rel_tol=1e-9):
-            raise ConfigError(f"zero-order-hold period: must be a whole number of steps dt = "
-                              f"{dt:g} s, got {self.period:g} s")
-        return int(m)
+        return sample_steps(self.period, dt)
 
     def packed(self, *, dt: float) -> np.ndarray:
         """[steps per sample period, delay] at the integration step ``dt`` (s)."""

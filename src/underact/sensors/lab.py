@@ -13,7 +13,9 @@ period T:
 
     v_k = ((2 - A T) / (2 + A T)) v_{k-1} + (2 A / (2 + A T)) (r_k - r_{k-1}),   v_0 = 0
 
-(``A`` = 0 gives the true velocity instead). The measured state, held between samples, is
+(``A`` = 0 gives the true velocity instead). ``velocity_noise_std`` adds Gaussian noise to
+each velocity *estimate* (the DFKI benchmark's velocity-noise criterion), after the filter:
+the filter's own recursion runs on the clean readings. The measured state, held between samples, is
 what the controller's law and its normal form see; the plant, the loop elements after the
 controller (a motor's back-EMF) and the divergence check keep the true state.
 
@@ -36,10 +38,11 @@ from ..registry import register_kind
 __all__ = ["LabSensors", "tustin_velocity_coefficients", "normal_draw"]
 
 _P = layout("LabSensors", ("steps", "seed", "res_a", "res_u", "bias_a", "bias_u", "std_a",
-                           "std_u", "fa_a", "fb_a", "fa_u", "fb_u", "exact_a", "exact_u"))
+                           "std_u", "fa_a", "fb_a", "fa_u", "fb_u", "exact_a", "exact_u",
+                           "vstd_a", "vstd_u"))
 # discrete state: [y_0 .. y_3 (the measured state, the readings held between samples),
-# started]
-_N_EXTRA = 1
+# started, the two velocity estimates before their noise]
+_N_EXTRA = 3
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -100,9 +103,15 @@ def _measure(k, t, x, d, p):
     started = d[4] != 0.0
     ra = _read(x[0], p[_P.res_a], p[_P.bias_a], p[_P.std_a], seed, j, 0)
     ru = _read(x[2], p[_P.res_u], p[_P.bias_u], p[_P.std_u], seed, j, 1)
-    # d[0], d[2] still hold the previous readings, d[1], d[3] the previous estimates
-    d[1] = _velocity(p[_P.exact_a], x[1], started, p[_P.fa_a], p[_P.fb_a], d[1], ra, d[0])
-    d[3] = _velocity(p[_P.exact_u], x[3], started, p[_P.fa_u], p[_P.fb_u], d[3], ru, d[2])
+    # d[0], d[2] still hold the previous readings, d[5], d[6] the previous clean estimates
+    d[5] = _velocity(p[_P.exact_a], x[1], started, p[_P.fa_a], p[_P.fb_a], d[5], ra, d[0])
+    d[6] = _velocity(p[_P.exact_u], x[3], started, p[_P.fa_u], p[_P.fb_u], d[6], ru, d[2])
+    d[1] = d[5]
+    d[3] = d[6]
+    if p[_P.vstd_a] != 0.0:  # the estimates' own noise: channels 2 and 3
+        d[1] += p[_P.vstd_a] * _normal(seed, j, 2)
+    if p[_P.vstd_u] != 0.0:
+        d[3] += p[_P.vstd_u] * _normal(seed, j, 3)
     d[0] = ra
     d[2] = ru
     d[4] = 1.0
@@ -136,12 +145,14 @@ class LabSensors:
     noise_std: tuple = (0.0, 0.0)
     bias: tuple = (0.0, 0.0)
     seed: int = 0
+    velocity_noise_std: tuple = (0.0, 0.0)  # on the velocity estimates (rad/s or m/s)
     hooks = Hooks({"measure": _measure})
     kind = "lab-sensors"
 
     def __post_init__(self) -> None:
         check_real("sensor ", "period", self.period, lo=0.0, lo_open=True)
-        for name in ("resolution", "velocity_bandwidth", "noise_std", "bias"):
+        for name in ("resolution", "velocity_bandwidth", "noise_std", "bias",
+                     "velocity_noise_std"):
             v = getattr(self, name)
             if not (isinstance(v, (tuple, list)) and len(v) == 2):
                 raise ConfigError(f"sensor {name}: give two values (q_a, q_u), got {v!r}")
@@ -175,7 +186,8 @@ class LabSensors:
             "std_a": self.noise_std[0], "std_u": self.noise_std[1],
             "fa_a": fa_a, "fb_a": fb_a, "fa_u": fa_u, "fb_u": fb_u,
             "exact_a": 1.0 if self.velocity_bandwidth[0] == 0 else 0.0,
-            "exact_u": 1.0 if self.velocity_bandwidth[1] == 0 else 0.0})
+            "exact_u": 1.0 if self.velocity_bandwidth[1] == 0 else 0.0,
+            "vstd_a": self.velocity_noise_std[0], "vstd_u": self.velocity_noise_std[1]})
 
     def initial_discrete(self, *, n_states: int) -> np.ndarray:
         """The measured state (replaced by the first sample, at t = 0) and whether that
@@ -186,11 +198,13 @@ class LabSensors:
         """``kind`` and every field: what :meth:`from_dict` reads."""
         return {"kind": self.kind, "period": self.period, "resolution": list(self.resolution),
                 "velocity_bandwidth": list(self.velocity_bandwidth),
-                "noise_std": list(self.noise_std), "bias": list(self.bias), "seed": self.seed}
+                "noise_std": list(self.noise_std), "bias": list(self.bias), "seed": self.seed,
+                "velocity_noise_std": list(self.velocity_noise_std)}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None) -> LabSensors:
         """The sensors of :meth:`to_dict` (``nominal`` is not used)."""
         return cls(period=d["period"], resolution=tuple(d["resolution"]),
                    velocity_bandwidth=tuple(d["velocity_bandwidth"]),
-                   noise_std=tuple(d["noise_std"]), bias=tuple(d["bias"]), seed=int(d["seed"]))
+                   noise_std=tuple(d["noise_std"]), bias=tuple(d["bias"]), seed=int(d["seed"]),
+                   velocity_noise_std=tuple(d.get("velocity_noise_std", (0.0, 0.0))))
