@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
-from .standard import ObserverBase, _resid_start, _resid_update
+from .standard import ObserverBase, Residual
 
 __all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW"]
 
@@ -39,28 +39,18 @@ BALANCE_WINDOW = 1.0  # s
 
 @register_kind
 @dataclass(frozen=True)
-class Balanced(ObserverBase):
+class Balanced(Residual):
     """Held within ``tol`` of upright over the last ``window`` seconds (the last position
-    coordinate is the unactuated one: the pendulum of every built-in plant)."""
+    coordinate is the unactuated one: the pendulum of every built-in plant). Its
+    accumulators are the residual's (max |q| per position over the window)."""
 
-    tol: float = BALANCE_TOL  # rad
     window: float = BALANCE_WINDOW  # s
-    # the residual's accumulators over the same window layout: max |q| per position
-    hooks = Hooks({"start": _resid_start, "update": _resid_update})
+    tol: float = BALANCE_TOL  # rad
     kind = "balanced"
 
     def __post_init__(self) -> None:
         check_real("", "balance_tol", self.tol, lo=0.0, lo_open=True)
         check_real("", "balance_window", self.window, lo=0.0, lo_open=True)
-
-    def packed(self, ctx) -> np.ndarray:
-        """[start of the window t_final - window (s), number of positions, their indices]."""
-        idx = ctx.position_indices
-        return np.array([ctx.t_final - self.window, len(idx), *idx], dtype=np.float64)
-
-    def initial(self, ctx) -> np.ndarray:
-        """One running max |q| per position over the window, from 0."""
-        return np.zeros(len(ctx.position_indices))
 
     def columns(self, acc, run) -> dict:
         """``balanced`` and ``balance_residual_<state>`` (see the module docstring)."""
