@@ -87,8 +87,9 @@ __all__ = ["SuiteContext", "RunSetup", "Criterion", "CRITERIA", "register_criter
 
 SUCCESS = ("parameters, initial angle, pulses: settled (every position within 1e-3 of zero "
            "from the settling time to the end of the run, for at least 1 s, within the "
-           "horizon, without divergence); noise, delay, actuator: balanced (the pendulum "
-           "within 0.05 rad of upright over the last second of the horizon)")
+           "horizon, without divergence); noise, delay, actuator, velocity-noise, "
+           "torque-noise, torque-response: balanced (the pendulum within 0.05 rad of "
+           "upright over the last second of the horizon)")
 SUCCESS_RIG = ("balanced: the run reached the horizon without diverging and the pendulum "
                "stayed within 0.05 rad of upright over its last second (every criterion)")
 
@@ -557,14 +558,15 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
             d = lv[(lv["criterion"] == c.name) & (lv["controller"] == name)]
             ax.plot(d["level"], 100 * d["success"], marker="o", ms=3, color=f"C{j}",
                     label=name)
-        ax.set_title(c.name, fontsize=9)
+        ax.set_title(f"{c.name} ({c.success if where == 'ideal' else 'balanced'})",
+                     fontsize=9)
         ax.set_xlabel(c.level_label, fontsize=8)
         ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.set_ylim(-5, 105)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         if k % ncol == 0:
-            ax.set_ylabel(f"{c.success if where == 'ideal' else 'balanced'} (%)", fontsize=8)
+            ax.set_ylabel("runs that succeeded (%)", fontsize=8)
     for k in range(n, nrow * ncol):
         axes[k // ncol][k % ncol].set_visible(False)
     axes[0][0].legend(fontsize=7)
