@@ -9,10 +9,14 @@ the chunking, and several uncertainty levels share their random numbers. The con
 is always built on the nominal plant, and every controller sees the same draws (a paired
 comparison).
 
-Success means the run settled within the horizon (every position inside its band, held for
-the observer's hold, 1 s by default). A run stops early once settled or diverged
+The study runs in a loop (``loop``, :mod:`underact.loops`). In the ideal loop success means
+the run settled within the horizon (every position inside its band, held for the
+observer's hold, 1 s by default), and a run stops early once settled or diverged
 (``early_exit``; without it a settled run goes on to the horizon and its residuals are
-measured).
+measured). In the rig loop every run also draws the rig's spread (from the second child of
+its stream: the same unit for every controller and level), runs to the horizon, and
+succeeds when it is balanced (:class:`underact.observers.rig.Balanced`). Every row says
+its ``loop``, its ``success`` and its ``outcome``.
 
 Storage: ``DIR/runs/`` holds one Parquet file per (level, controller, chunk), each row one
 run with its run id, seed, spawn key, every factor, the initial state, the controller and
