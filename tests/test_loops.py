@@ -104,6 +104,8 @@ def test_a_loop_is_named_checked_and_stored():
         RigLoop().check_entry(plant_entry("inertia-wheel"))
 
 
+@pytest.mark.slow  # a kernel of its own on the scalar path (in .ci/run)
+@pytest.mark.engine_path
 def test_per_run_elements_equal_each_run_alone():
     """Two runs with different motors in one batch: each is the run simulated by itself
     (scalar path, bit for bit)."""
@@ -126,6 +128,8 @@ def test_per_run_elements_equal_each_run_alone():
         simulate(lr.plants, ctrl, x0, elements=[lr.elements[0]] * 3, t_final=0.01)
 
 
+@pytest.mark.slow  # a kernel of its own on the scalar path (in .ci/run)
+@pytest.mark.engine_path
 def test_balanced_and_the_track_limit_against_the_trajectory():
     """``balanced`` and ``balance_residual_*`` from the saved trajectory's last second; the
     track limit stops the run the first step past it (cart-pole, ideal state, scalar path)."""

@@ -54,8 +54,12 @@ def test_a_pulse_pushes_the_pendulum_by_its_impulse():
 
 @pytest.fixture(scope="module")
 def small():
+    # the original criteria; the DFKI ones in their own (slow) test below
     return rs.run_suite("qube-servo-2", ["tuned", "backstepping"], n_levels=3, repetitions=2,
-                        t_final=6.0, seed=4)
+                        t_final=6.0, seed=4, criteria=ORIGINAL)
+
+
+ORIGINAL = ["parameters", "initial-angle", "pulses", "noise", "delay", "actuator"]
 
 
 def test_suite_runs_every_criterion_on_paired_setups(small):
@@ -63,8 +67,9 @@ def test_suite_runs_every_criterion_on_paired_setups(small):
     nom = ua.plant_params("qube-servo-2")
     names = [c.name for c in small.criteria]
     assert names == [f"param:{f}" for f in ("m", "l", "J", "L", "I")] + [
-        "initial-angle", "pulses", "noise", "delay", "actuator", "velocity-noise",
-        "torque-noise", "torque-response"]
+        "initial-angle", "pulses", "noise", "delay", "actuator"]
+    assert list(rs.criterion_names())[:9] == ORIGINAL + [
+        "velocity-noise", "torque-noise", "torque-response"]  # every group runs by default
     counts = df.groupby(["criterion", "controller"]).size()
     assert counts[("pulses", "tuned")] == 6 and counts[("param:m", "tuned")] == 3
     # one parameter moves, every other stays nominal
@@ -101,11 +106,23 @@ def test_scores_are_the_settled_fractions(small):
             wilson_interval(int(g["success"].sum()), len(g)))
     # noise, delay and the actuator's lag are judged by the final state, the rest by settling
     crit = {r["criterion"]: r["success"] for r in sc if r["controller"] == "tuned"}
-    assert {c for c, v in crit.items() if v == "balanced"} == {
-        "noise", "delay", "actuator", "velocity-noise", "torque-noise", "torque-response"}
-    # the DFKI criteria's levels and parts
-    cfg = {c: [json.loads(x) for x in df[(df.criterion == c) & (df.controller == "tuned")][
-        "run_config"]] for c in ("velocity-noise", "torque-noise", "torque-response")}
+    assert {c for c, v in crit.items() if v == "balanced"} == {"noise", "delay", "actuator"}
+    # the large-angle starts separate them: backstepping leaves the domain from 81 degrees
+    ia = {r["controller"]: r["score"] for r in sc if r["criterion"] == "initial-angle"}
+    assert ia["tuned"] > ia["backstepping"]
+
+
+@pytest.mark.slow  # three more kernels (in .ci/run)
+@pytest.mark.engine_path
+def test_the_dfki_criteria_move_what_they_name():
+    """velocity-noise on the estimates, torque-noise and torque-response as elements, at the
+    benchmark's levels, each judged balanced."""
+    r = rs.run_suite("qube-servo-2", ["tuned"], n_levels=3, repetitions=2, t_final=4.0,
+                     seed=4, criteria=["velocity-noise", "torque-noise", "torque-response"])
+    df = r.runs
+    assert {s["success"] for s in r.scores() if s["criterion"] != "overall"} == {"balanced"}
+    cfg = {c: [json.loads(x) for x in df[df.criterion == c]["run_config"]]
+           for c in ("velocity-noise", "torque-noise", "torque-response")}
     assert [c["sensor"]["velocity_noise_std"][1] for c in cfg["velocity-noise"]] == \
         pytest.approx([0, 0, 0.25, 0.25, 0.5, 0.5])
     nom = ua.plant_params("qube-servo-2")
@@ -115,9 +132,6 @@ def test_scores_are_the_settled_fractions(small):
         [0, 0, 0.5 * nom.mgl, 0.5 * nom.mgl, nom.mgl, nom.mgl])
     assert [c["elements"][0]["k"] for c in cfg["torque-response"]] == pytest.approx(
         [0.1, 1.05, 2.0])
-    # the large-angle starts separate them: backstepping leaves the domain from 81 degrees
-    ia = {r["controller"]: r["score"] for r in sc if r["criterion"] == "initial-angle"}
-    assert ia["tuned"] > ia["backstepping"]
 
 
 def test_same_seed_same_runs_other_seed_other_pulses(small):

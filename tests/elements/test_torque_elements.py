@@ -71,6 +71,8 @@ def test_bad_values_name_their_field():
         assert type(el).from_dict(el.to_dict()) == el
 
 
+@pytest.mark.slow  # a kernel of its own on the scalar path (in .ci/run)
+@pytest.mark.engine_path
 def test_in_a_loop_the_plant_gets_the_responded_command():
     """With k = 1 the response is a 2 ms hold, so the plant input is piecewise constant;
     with k = 0.5 each held value is halfway from the last to the command (scalar path)."""
