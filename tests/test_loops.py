@@ -53,6 +53,10 @@ def test_a_runs_rig_draw_depends_on_its_run_id_alone():
     assert np.all((whole[:, :3] >= 0) & (whole[:, :3] < 1))
     seeds = whole[:, 3]
     assert np.all(seeds == np.floor(seeds)) and seeds.max() < 2**52  # exact as float64
+    # not the numbers of a run's random start and disturbance (the first child of its
+    # stream, draw_extras): the rig and the start are drawn independently
+    first = np.random.default_rng(np.random.SeedSequence(5).spawn(6)[3].spawn(1)[0])
+    assert not np.allclose(whole[3, :3], first.random(3))
 
 
 def test_the_rig_builds_each_run_from_the_entrys_spread():
@@ -147,6 +151,13 @@ def test_balanced_and_the_track_limit_against_the_trajectory():
     assert r.metrics["balance_residual_x"] == pytest.approx(np.abs(r.x[last, 0]).max(),
                                                             abs=1e-12)
     assert r.metrics["balanced"] and not r.metrics["track_limit_hit"]
+    # the pendulum judges, not the cart: a tolerance between the two residuals
+    rx, rth = r.metrics["balance_residual_x"], r.metrics["balance_residual_theta"]
+    assert rx != rth
+    mid = 0.5 * (rx + rth)
+    m = simulate(nominal, ctrl, x0, observers=(Balanced(tol=mid),), t_final=tf, dt=dt,
+                 lanes=1).run(0)
+    assert m.metrics["balanced"] == (rth < mid)
     peak_x = float(np.abs(r.x[:, 0]).max())
     tight = (Balanced(tol=0.05), TrackLimit(0.5 * peak_x, index=0))
     s = simulate(nominal, ctrl, x0, observers=tight, t_final=tf, dt=dt, save_every=1,
