@@ -205,14 +205,16 @@ class RigLoop(_LoopBase):
             raise ConfigError(f"--loop rig: plant {entry.name!r} names no motor or encoders "
                               f"in its registry entry; run it in --loop ideal")
 
+    def steps(self, dt: float) -> int:
+        """The sample period in integration steps ``dt``, a ConfigError unless whole."""
+        from .parts import sample_steps
+
+        return sample_steps(1.0 / self.rate, dt, f"--rate: the sample period 1/{self.rate:g} s")
+
     def period(self, dt: float) -> float:
-        """The sample period, a ConfigError unless it is a whole number of steps ``dt``."""
-        period = 1.0 / self.rate
-        steps = round(period / dt)
-        if steps < 1 or not math.isclose(steps * dt, period, rel_tol=1e-9):
-            raise ConfigError(f"--rate: the sample period 1/{self.rate:g} s must be a whole "
-                              f"number of integration steps dt = {dt:g} s")
-        return period
+        """The sample period (s), a ConfigError unless it is a whole number of steps ``dt``."""
+        self.steps(dt)
+        return 1.0 / self.rate
 
     def true_nominal(self, entry):
         """The rig's nominal true plant: rigid-body model (where there is one), damped."""

@@ -40,7 +40,8 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = ["Hooks", "pack", "pack_values", "layout", "field_index", "Plant", "NormalForm",
-           "Controller", "Element", "Observer", "Disturbance", "check_real", "FASTMATH", "hook",
+           "Controller", "Element", "Observer", "Disturbance", "check_real", "sample_steps",
+           "FASTMATH", "hook",
            "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED", "STATUS_CONTROLLER"]
 
 # Run status codes. Codes >= STATUS_CONTROLLER belong to a controller's check() hook.
@@ -138,6 +139,16 @@ def pack(obj, names: tuple[str, ...] | None = None, extra=None) -> np.ndarray:
     if extra is None:
         return head
     return np.concatenate([head, np.asarray(extra, dtype=np.float64).ravel()])
+
+
+def sample_steps(period: float, dt: float, what: str = "zero-order-hold period") -> int:
+    """``period`` in integration steps of ``dt`` (s): a ConfigError naming ``what`` unless the
+    period is a whole number (>= 1) of steps (every sampled part: holds, sensors, the rig)."""
+    m = round(period / dt)
+    if m < 1 or not math.isclose(m * dt, period, rel_tol=1e-9):
+        raise ConfigError(f"{what}: must be a whole number of steps dt = {dt:g} s, got "
+                          f"{period:g} s")
+    return int(m)
 
 
 def check_real(owner: str, name: str, v, *, lo: float = -math.inf, lo_open: bool = False,

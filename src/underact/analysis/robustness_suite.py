@@ -236,7 +236,7 @@ def _delay(ctx: SuiteContext) -> Criterion:
     applied one period late (a lag of 1.5 T on average); T at 21 levels up to delay_max."""
     from ..elements.zero_order_hold import ZeroOrderHold
 
-    first = 1 if ctx.loop is None else round(ctx.loop.period(ctx.dt) / ctx.dt)
+    first = 1 if ctx.loop is None else ctx.loop.steps(ctx.dt)
     steps = np.unique(np.rint(np.linspace(first, ctx.delay_max / ctx.dt, ctx.n_levels)))
     levels = tuple(float(k * ctx.dt) for k in steps)
 

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ..parts import Hooks, check_real, hook
+from ..parts import Hooks, check_real, hook, sample_steps
 from ..registry import register_kind
 from ..sensors.lab import _normal
-from .zero_order_hold import sample_steps
 
 __all__ = ["TorqueNoise"]
 

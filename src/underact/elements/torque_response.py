@@ -19,9 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..parts import Hooks, check_real, hook
+from ..parts import Hooks, check_real, hook, sample_steps
 from ..registry import register_kind
-from .zero_order_hold import sample_steps
 
 __all__ = ["TorqueResponse"]
 

@@ -10,26 +10,16 @@ the next one (0 is applied over the first period).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..parts import Hooks, check_real, hook
+from ..parts import Hooks, check_real, hook, sample_steps
 from ..registry import register_kind
 
-__all__ = ["ZeroOrderHold", "sample_steps"]
+__all__ = ["ZeroOrderHold"]
 
-
-def sample_steps(period: float, dt: float, what: str = "zero-order-hold period") -> int:
-    """``period`` in integration steps of ``dt`` (s); a ConfigError naming ``what`` unless
-    the period is a whole number (>= 1) of steps."""
-    m = round(period / dt)
-    if m < 1 or not math.isclose(m * dt, period, rel_tol=1e-9):
-        raise ConfigError(f"{what}: must be a whole number of steps dt = {dt:g} s, got "
-                          f"{period:g} s")
-    return int(m)
 
 
 @hook

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ..parts import Hooks, check_real, hook, layout, pack_values
+from ..parts import Hooks, check_real, hook, layout, pack_values, sample_steps
 from ..registry import register_kind
 
 __all__ = ["LabSensors", "tustin_velocity_coefficients", "normal_draw"]
@@ -165,11 +165,7 @@ class LabSensors:
 
     def steps_per_sample(self, dt: float) -> int:
         """The period in integration steps; a ConfigError unless a whole number (>= 1)."""
-        m = round(self.period / dt)
-        if m < 1 or not math.isclose(m * dt, self.period, rel_tol=1e-9):
-            raise ConfigError(f"sensor period: must be a whole number of steps dt = {dt:g} s, "
-                              f"got {self.period:g} s")
-        return int(m)
+        return sample_steps(self.period, dt, "sensor period")
 
     def packed(self, *, dt: float, n_states: int) -> np.ndarray:
         """The layout of the ``measure`` hook at the integration step ``dt``."""
