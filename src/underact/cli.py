@@ -229,9 +229,8 @@ def cmd_run(args) -> int:
 
         entry = plant_entry(args.plant)
         entry.scenario(args.scenario)
-        loop = _loop_from_args(args, spread=False)
+        loop = _loop_from_args(args, entry, spread=False)
         if loop.name == "rig":
-            loop.check_entry(entry)
             for opt, bad in (("--physics mujoco", args.physics == "mujoco"),
                              ("--damping", args.damping), ("--model", args.model is not None),
                              ("--u-max", args.u_max is not None)):
@@ -255,9 +254,11 @@ def cmd_run(args) -> int:
     print(format_table([row]))
     if (res.config.get("loop") or {}).get("name") == "rig":
         m = res.metrics
-        res_u = [v for k, v in m.items() if k.startswith("balance_residual_")]
+        from .observers.rig import balance_residual_column
+
+        q_u = balance_residual_column(m.keys())
         print(f"rig loop, the nominal unit: balanced = {m.get('balanced')} (|q_u| < 0.05 rad "
-              f"over the last second; max |q_u| there {_fmt(res_u[-1] if res_u else None, '.3g')}"
+              f"over the last second; max |q_u| there {_fmt(m[q_u] if q_u else None, '.3g')}"
               f" rad), amplifier clipped {100 * (m.get('saturated_fraction') or 0):.1f} % of "
               f"the time")
     m = res.metrics
@@ -344,8 +345,9 @@ def _add_loop_options(sp, *, spread: bool) -> None:
                              "--loop rig')")
 
 
-def _loop_from_args(args, *, spread: bool = True):
-    """The loop the options name; the rig's options with ``--loop ideal`` are an error."""
+def _loop_from_args(args, entry=None, *, spread: bool = True):
+    """The loop the options name; the rig's options with ``--loop ideal`` are an error, and
+    so is ``--loop rig`` on a plant ``entry`` without a motor or encoders."""
     from .loops import make_loop
 
     if args.loop == "ideal":
@@ -357,9 +359,19 @@ def _loop_from_args(args, *, spread: bool = True):
             raise UnderactError(f"{', '.join(given)}: options of --loop rig; the ideal loop "
                                 f"has none")
         return make_loop("ideal")
-    return make_loop("rig", rate=args.rate, delay=args.delay,
+    loop = make_loop("rig", rate=args.rate, delay=args.delay,
                      noise_std=tuple(args.sensor_noise),
                      spread=spread and not getattr(args, "no_rig_spread", False))
+    if entry is not None:
+        loop.check_entry(entry)
+    return loop
+
+
+def _study_controllers(args, entry, loop) -> list:
+    """``--controller`` as given, else the loop's default design beside LQR."""
+    from .controllers.presets import default_controller
+
+    return list(args.controller or [default_controller(entry, loop.name), "lqr"])
 
 
 def _lanes_arg(v: str) -> int:
@@ -522,13 +534,12 @@ def cmd_montecarlo(args) -> int:
         run_montecarlo,
         summarize,
     )
-    from .controllers.presets import default_controller
     from .jsonsafe import dumps
 
-    loop = _loop_from_args(args)
+    entry = plant_entry(args.plant)
+    loop = _loop_from_args(args, entry)
     spec = MonteCarloSpec(plant=args.plant, scenario=args.scenario,
-                          controllers=tuple(args.controller or [
-                              default_controller(plant_entry(args.plant), loop.name), "lqr"]),
+                          controllers=tuple(_study_controllers(args, entry, loop)),
                           runs=args.runs, levels=tuple(args.uncertainty), seed=args.seed,
                           distribution=args.distribution, t_final=args.t_final, dt=args.dt,
                           chunk=args.chunk, x0_spread=tuple(args.x0_spread or ()),
@@ -584,16 +595,13 @@ def cmd_montecarlo(args) -> int:
 def cmd_robustness(args) -> int:
     from .analysis.montecarlo import arrow_columns, write_parquet_atomic
     from .analysis.robustness_suite import plot_suite, run_suite
-    from .controllers.presets import default_controller
     from .jsonsafe import dumps
     from .progress import RunProgress
 
     entry = plant_entry(args.plant)
     entry.scenario(args.scenario)
-    loop = _loop_from_args(args, spread=False)
-    if loop.name == "rig":
-        loop.check_entry(entry)
-    controllers = args.controller or [default_controller(entry, loop.name), "lqr"]
+    loop = _loop_from_args(args, entry, spread=False)
+    controllers = _study_controllers(args, entry, loop)
     _check_controllers(controllers, args.plant)
     bar = RunProgress("robustness", quiet=args.quiet)
     t0 = time.perf_counter()
@@ -727,12 +735,8 @@ def cmd_roa(args) -> int:
     if len(grid) != 2:
         raise UnderactError(f"--grid: give two axes NAME:LO:HI:N, got {len(grid)}")
     xa, ya = (parse_axis(g) for g in grid)
-    from .controllers.presets import default_controller
-
-    loop = _loop_from_args(args)
-    if loop.name == "rig":
-        loop.check_entry(entry)
-    controllers = args.controller or [default_controller(entry, loop.name), "lqr"]
+    loop = _loop_from_args(args, entry)
+    controllers = _study_controllers(args, entry, loop)
     _check_controllers(controllers, args.plant)
     from .progress import RunProgress
 
@@ -837,7 +841,7 @@ def cmd_tune(args) -> int:
         a_factor = "search"
     if a_factor == "search" and robust is None:
         raise UnderactError("--a-factor: 'search' needs --robust (the set it is searched over)")
-    loop = _loop_from_args(args)  # before the search: the rig's options checked first
+    loop = _loop_from_args(args, entry)
     if loop.name == "rig" and args.a_factor is None:
         a_factor = None  # the hardware design's a_factor, adapted by its estimator
     res = tune(args.scenarios, plant=args.plant, u_max=args.u_max, budget=args.budget,

@@ -236,6 +236,17 @@ class RigLoop(_LoopBase):
 
         return ZeroOrderHold(self.period(dt), delay=self.delay)
 
+    def chain(self, entry, dt: float, motor=None, *, before: tuple = (),
+              between: tuple = ()) -> tuple:
+        """The elements after the controller: ``before`` (a scenario's own, e.g. the
+        swing-up), the hold, ``between`` (e.g. an actuator's lag on the held command), then
+        the DC motor: ``motor`` (the true one; default the entry's), driven through the
+        entry's datasheet motor."""
+        from .elements.dc_motor import DCMotor
+
+        return (*before, self.hold(dt), *between,
+                DCMotor(entry.motor if motor is None else motor, nominal=entry.motor))
+
     def observers(self, entry) -> tuple:
         """The standard metrics, ``balanced``, and the entry's track limit where it has one
         (no early stop: ``balanced`` is judged over the run's last second)."""
@@ -272,7 +283,6 @@ class RigLoop(_LoopBase):
              scenario=None, t_final: float, dt: float = 1e-4) -> LoopRuns:
         """The runs of a study: ``factors`` one dict of mechanical factors per run, applied
         to the rig's nominal true plant; then each run's rig draw."""
-        from .elements.dc_motor import DCMotor
         from .elements.swing_up import scenario_elements
 
         self.check_entry(entry)
@@ -280,13 +290,12 @@ class RigLoop(_LoopBase):
         k = len(entry.rig_spread)
         units = rig_streams(seed, run_ids, n_total, k)
         own = tuple(scenario_elements(scenario, entry, nominal)) if scenario is not None else ()
-        hold = self.hold(dt)
         plants, sensors, elements, draws = [], [], [], []
         for f, row in zip(factors, units, strict=True):
             p, motor, drawn = self.draw(entry, base.perturbed(**f) if f else base, row[:k])
             plants.append(p)
             sensors.append(self.sensor(entry, dt, int(row[k])))
-            elements.append(own + (hold, DCMotor(motor, nominal=entry.motor)))
+            elements.append(self.chain(entry, dt, motor, before=own))
             draws.append(drawn)
         return LoopRuns(plants, sensors, elements, self.observers(entry), draws)
 

@@ -45,6 +45,7 @@ from ..controllers.files import make_controller
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
 from ..loops import loop_from_dict, make_loop
+from ..observers.rig import balance_residual_column
 from ..registry import DISTRIBUTIONS, draw_factors, plant_entry, plant_for
 from ..simulation.lanes import LANE_WIDTHS, lane_support, path_name
 from ..simulation.simulate import simulate
@@ -524,12 +525,6 @@ def read_runs(out):
         drop=True)
 
 
-def pos_name(df) -> str:
-    """The unactuated position's name (the last ``balance_residual_*`` column's state)."""
-    cols = [c for c in df.columns if c.startswith("balance_residual_")]
-    return cols[-1][len("balance_residual_"):] if cols else ""
-
-
 def summarize(df, order=None) -> list[dict]:
     """Per (level, controller): success with its Wilson 95 % interval, diverged and neither
     counts, settling-time and peak-|u| quantiles (of the runs that settled / did not
@@ -553,8 +548,9 @@ def summarize(df, order=None) -> list[dict]:
 
         loop = str(g["loop"].iloc[0]) if "loop" in g else "ideal"
         extra = {}
-        if "balance_residual_" + pos_name(g) in g:  # the rig: the pendulum at the end
-            res = g.loc[g["success"], "balance_residual_" + pos_name(g)].to_numpy(float)
+        q_u = balance_residual_column(g.columns)
+        if q_u is not None:  # the rig: the pendulum at the end
+            res = g.loc[g["success"], q_u].to_numpy(float)
             extra["residual_q_u"] = {"median": float(np.median(res)) if res.size else None,
                                      "p95": float(np.quantile(res, 0.95)) if res.size
                                      else None}
@@ -622,10 +618,11 @@ def plot_study(df, summary: list[dict], path, *, input_unit: str = "") -> None:
     groups = [first[first["controller"] == name] for name in names]
     rig = "loop" in first and (first["loop"] == "rig").any()
     crit = "success" if "success" in first else "settled"
-    q_u = pos_name(first)
+    q_u = balance_residual_column(first.columns) if rig else None
     # the first panel: settling times (ideal loop), the pendulum's residual on a rig
-    col, xlabel, log0 = (("balance_residual_" + q_u, f"max |{q_u}| over the last second (rad)",
-                          True) if rig else ("settling_time_s", "settling time (s)", False))
+    col, xlabel, log0 = ((q_u, f"max |{q_u[len('balance_residual_'):]}| over the last second "
+                          f"(rad)", True) if rig
+                         else ("settling_time_s", "settling time (s)", False))
     ts_all = [g.loc[g[crit], col].to_numpy(float) for g in groups]
     pk_all = [g.loc[~g["diverged"], "peak_abs_u"].to_numpy(float) for g in groups]
     pk_all = [v[v > 0] for v in pk_all]

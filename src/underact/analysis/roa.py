@@ -111,9 +111,10 @@ def _grid_starts(model, sc, x_axis: GridAxis, y_axis: GridAxis, plant: str):
     return X, x0, inside
 
 
-def _loop_batch(loop, entry, nominal, factors, seed: int, sc, tf: float, dt: float):
+def _loop_batch(loop, entry, nominal, factors, seed: int, tf: float, dt: float):
     """(plants, simulate's loop keywords, success column) of one batch: the true plants
-    from ``factors`` (one dict per run) in ``loop`` (None: the ideal loop)."""
+    from ``factors`` (one dict per run) in ``loop`` (None: the ideal loop, whose runs stop
+    once settled; a rig's run to the horizon)."""
     if loop is None or loop.name == "ideal":
         return ([nominal.perturbed(**f) if f else nominal for f in factors],
                 {"stop_on_settle": True}, "settled")
@@ -145,15 +146,15 @@ def roa_map(plant: str, controllers, scenario: str, x_axis: GridAxis, y_axis: Gr
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
     maps = []
     shape = X.shape
+    idx = np.flatnonzero(inside)
+    # every start on the scenario's plant in the loop: built once, for every controller
+    plants, kw, crit = _loop_batch(loop, entry, nominal, [dict(sc.perturbation)] * idx.size,
+                                   0, tf, dt)
     for name, ctrl in zip(controllers, ctrls, strict=True):
         settled = np.zeros(X.size, bool)
         diverged = ~inside.copy()
         ts = np.full(X.size, np.nan)
-        idx = np.flatnonzero(inside)
-        crit = "balanced" if loop is not None and loop.name == "rig" else "settled"
         if idx.size:
-            plants, kw, crit = _loop_batch(loop, entry, nominal,
-                                           [dict(sc.perturbation)] * idx.size, 0, sc, tf, dt)
             t = simulate(plants, ctrl, x0[idx], t_final=tf, dt=dt,
                          disturbance=[dist] * idx.size, **kw)
             settled[idx] = np.asarray(t[crit], bool)
@@ -290,21 +291,19 @@ def roa_over_plants(plant: str, controllers, scenario: str, x_axis: GridAxis,
         loop.check_entry(entry)
     plants, kw, crit = _loop_batch(loop, entry, nominal,
                                    [dict(zip(fields, f.tolist(), strict=True)) for f in factors],
-                                   seed, sc, tf, dt)
-    rig_kw = {k: v for k, v in kw.items() if k != "stop_on_settle"}
+                                   seed, tf, dt)
     dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
     idx = np.flatnonzero(inside)
+    # each plant's loop parts repeated over the grid, like its plant
+    per_run = {k: ([v for v in vals for _ in range(idx.size)] if isinstance(vals, list)
+                   else vals) for k, vals in kw.items()}
     out = []
     for name, ctrl in zip(controllers, ctrls, strict=True):
         settled = np.zeros((n_plants, X.size), bool)
         if idx.size:
             batch_plants = [p for p in plants for _ in range(idx.size)]
-            # each plant's rig parts repeated over the grid, like its plant
-            per_run = {k: ([v for v in vals for _ in range(idx.size)] if isinstance(vals, list)
-                           else vals) for k, vals in rig_kw.items()}
             t = simulate(batch_plants, ctrl, np.tile(x0[idx], (n_plants, 1)), t_final=tf,
-                         dt=dt, stop_on_settle=crit == "settled",
-                         disturbance=[dist] * len(batch_plants), **per_run)
+                         dt=dt, disturbance=[dist] * len(batch_plants), **per_run)
             settled[:, idx] = np.asarray(t[crit], bool).reshape(n_plants, idx.size)
         if progress:
             progress.advance(n_plants * X.size, f"{n_plants} plants, {name}")

@@ -73,10 +73,10 @@ import numpy as np
 
 from .._version import __version__
 from ..controllers.files import make_controller
-from ..controllers.wrapped import Wrapped
 from ..disturbances.pulses import GaussianPulses
 from ..errors import ConfigError
 from ..normal_forms.shape_variable import DOMAIN_LIMIT
+from ..observers.rig import balance_residual_column
 from ..registry import plant_entry, plant_for
 from ..simulation.simulate import simulate
 from .tune import wilson_interval
@@ -357,7 +357,7 @@ class SuiteResult:
         g = df.groupby(["criterion", "controller"], sort=False)
         counts = {k: (int(v["success"].sum()), int(v["success"].size)) for k, v in g}
         groups = dict(iter(g))
-        q_u = [c for c in df.columns if c.startswith("balance_residual_")][-1]
+        q_u = balance_residual_column(df.columns)
         for c in self.criteria:
             for name in self.controllers:
                 k, n = counts[(c.name, name)]
@@ -424,8 +424,6 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
     rig = loop is not None and loop.name == "rig"
     if rig:
-        from ..elements.dc_motor import DCMotor
-
         loop = dataclasses.replace(loop, spread=False)  # the nominal unit
         loop.check_entry(entry)
         loop.period(dt)
@@ -443,7 +441,8 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
             for r in range(c.repetitions):
                 rng = _rng(seed, c.name, i, r)
                 lst.append((i, float(lv), r, c.setup(lv, rng)))
-                seeds_c.append(int(rng.integers(0, 2**52)))  # the rig's noise, after setup's
+                if rig:  # the rig's sensor noise, drawn after the setup's own numbers
+                    seeds_c.append(int(rng.integers(0, 2**52)))
         setups[c.name], sensor_seeds[c.name] = lst, seeds_c
     rig_obs = loop.observers(entry) if rig else None
     if not rig:
@@ -465,23 +464,22 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
         sensor = None if sensor[0] is None else sensor
         plants = [s.plant for _, _, _, s in lst]
         x0s = np.array([s.x0 for _, _, _, s in lst], float)
-        kw = {}
-        if rig:  # each run's sensor and hold from its loop, the motor last
-            lps = [s.loop or loop for _, _, _, s in lst]
+        # each run's own elements (their parameters may differ between levels)
+        if rig:  # each run's sensor and hold from its loop, the criterion's elements on the
+            lps = [s.loop or loop for _, _, _, s in lst]  # held command, the motor last
             sensor = [lp.sensor(entry, dt, sd) for lp, sd in zip(lps, sensor_seeds[c.name],
                                                                   strict=True)]
-            kw = {"elements": [(lp.hold(dt), *s.elements, DCMotor(entry.motor))
-                               for lp, (_, _, _, s) in zip(lps, lst, strict=True)],
-                  "observers": rig_obs}
+            elements = [lp.chain(entry, dt, between=s.elements)
+                        for lp, (_, _, _, s) in zip(lps, lst, strict=True)]
+            obs = rig_obs
         else:
-            kw = {"observers": default_observers(stop_on_settle=stop_flag) + (Balanced(),)}
+            elements = [tuple(s.elements) for _, _, _, s in lst]
+            obs = default_observers(stop_on_settle=stop_flag) + (Balanced(),)
         for name, ctrl in zip(controllers, ctrls, strict=True):
-            # each run's own elements (their parameters may differ between levels)
-            run_ctrls = ctrl if rig else [Wrapped(ctrl, *s.elements) if s.elements else ctrl
-                                          for _, _, _, s in lst]
             try:  # one batch, one kernel: simulate checks the runs' part types agree
-                table = simulate(plants, run_ctrls, x0s, disturbance=dist, sensor=sensor,
-                                 t_final=t_final, dt=dt, seeds=seed, **kw)
+                table = simulate(plants, ctrl, x0s, disturbance=dist, sensor=sensor,
+                                 elements=elements, observers=obs, t_final=t_final, dt=dt,
+                                 seeds=seed)
             except ConfigError as exc:
                 raise ConfigError(f"criterion {c.name}: {exc}") from None
             df = table.to_pandas()

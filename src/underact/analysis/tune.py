@@ -40,6 +40,7 @@ from ..controllers.presets import preset_design
 from ..controllers.wrapped import Saturated
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
+from ..observers.rig import balance_residual_column
 from ..registry import plant_entry, random_plants
 from ..simulation.simulate import simulate
 
@@ -233,7 +234,7 @@ def score_rig(design: FiniteTimeDesign, plant: str, scenarios, robust: RobustSet
                          disturbance=SineDisturbance(sc.disturbance_amplitude(nominal),
                                                      sc.omega), seeds=robust.seed)
         b = np.asarray(batch["balanced"], bool)
-        q_u = [c for c in batch.columns if c.startswith("balance_residual_")][-1]
+        q_u = balance_residual_column(batch.columns)
         ok.append(b)
         res.append(np.asarray(batch[q_u], float)[b])
         diverged += int(np.sum(batch["diverged"]))
@@ -272,6 +273,7 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
         raise ConfigError(f"u_max: must be finite and > 0, got {u_max!r}")
     if saturate and u_max is None:
         raise ConfigError("saturate: needs u_max")
+    entry = plant_entry(plant)
     rig = loop is not None and loop.name == "rig"
     if rig:
         if robust is None:
@@ -279,8 +281,7 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
         if u_max is not None or saturate:
             raise ConfigError("--u-max, --saturate: not with --loop rig (the amplifier is the "
                               "rig's limit)")
-        loop.check_entry(plant_entry(plant))
-    entry = plant_entry(plant)
+        loop.check_entry(entry)
     # on the rig: from the design made for it, where the plant has one
     base_name = "hardware" if rig and entry.hardware_poles is not None else "tuned"
     base = preset_design(base_name, entry)

@@ -30,7 +30,8 @@ from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
 from .standard import ObserverBase, Residual
 
-__all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW"]
+__all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW",
+           "balance_residual_column"]
 
 NAN = math.nan
 BALANCE_TOL = 0.05  # rad, about 3 degrees
@@ -61,6 +62,14 @@ class Balanced(Residual):
                for n, a in zip(names, acc, strict=True)}
         out["balanced"] = bool(whole and acc[len(names) - 1] < self.tol)
         return out
+
+
+def balance_residual_column(columns) -> str | None:
+    """Of ``columns`` (a table's or a run's metrics), the ``balance_residual_<state>`` of the
+    unactuated position, the one :class:`Balanced` judges (the last position); None where
+    the runs had no Balanced observer."""
+    cols = [c for c in columns if str(c).startswith("balance_residual_")]
+    return cols[-1] if cols else None
 
 
 @hook
