@@ -41,7 +41,7 @@ from .errors import ConfigError
 
 __all__ = ["Hooks", "pack", "pack_values", "layout", "field_index", "Plant", "NormalForm",
            "Controller", "Element", "Observer", "Disturbance", "check_real", "sample_steps",
-           "FASTMATH", "hook",
+           "FASTMATH", "hook", "wrap_pi", "TWO_PI",
            "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED", "STATUS_CONTROLLER"]
 
 # Run status codes. Codes >= STATUS_CONTROLLER belong to a controller's check() hook.
@@ -88,6 +88,18 @@ def hook(func):
     import numba
 
     return numba.njit(cache=False, fastmath=FASTMATH, _nrt=False)(func)
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap_pi(v):
+    """v - 2 pi k in [-pi, pi] (either end at pi itself): the angle equal to v on the
+    circle nearest 0."""
+    return v - TWO_PI * math.floor(v / TWO_PI + 0.5)
+
+
+wrap_pi = hook(_wrap_pi)
 
 
 @dataclass(frozen=True)

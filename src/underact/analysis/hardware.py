@@ -31,7 +31,8 @@ from ..elements.dc_motor import DCMotor
 from ..elements.swing_up import scenario_elements
 from ..errors import ConfigError
 from ..loops import RigLoop
-from ..observers.rig import BALANCE_TOL
+from ..observers.rig import BALANCE_TOL, Balanced
+from ..observers.standard import default_observers
 from ..registry import plant_entry
 from ..simulation.simulate import simulate
 
@@ -69,19 +70,24 @@ def realistic_loop(plant: str, *, rate: float = 500.0, delay: int = 0,
 
 
 def _summarize(t, x, u, diverged, reason, t_div, loop: RealisticLoop, horizon: float,
-               settle_metrics: dict) -> dict:
+               metrics: dict) -> dict:
+    """A run's row: ``balanced`` and the residuals are the Balanced observer's (the pendulum
+    judged on the circle after a swing-up's catch), the volts and the last second's rms u
+    from the saved trajectory."""
     last = t >= t[-1] - 1.0 + 1e-12
     volts = loop.motor.volts(u, x[:, 1])
+    # the observer's residual columns, one per position in order: the actuated, the pendulum
+    res_a, res_u = (v for k, v in metrics.items() if k.startswith("balance_residual_"))
     tail_ok = (not diverged) and t[-1] >= horizon - 1e-9
-    balanced = bool(tail_ok and np.abs(x[last, 2]).max() < BALANCE_TOL)
-    return {**settle_metrics,
+    return {**{k: metrics.get(k) for k in ("settled", "settling_time_s", "peak_abs_u",
+                                           "control_energy")},
             "diverged": bool(diverged), "divergence_reason": reason,
             "divergence_time_s": float(t_div) if diverged else None,
-            "balanced": balanced,
+            "balanced": bool(metrics["balanced"]),
             "peak_abs_volts": float(np.abs(volts).max()),
             "rms_u_last_s": float(np.sqrt(np.mean(u[last] ** 2))) if tail_ok else None,
-            "residual_q_a": float(np.abs(x[last, 0]).max()) if tail_ok else None,
-            "residual_q_u": float(np.abs(x[last, 2]).max()) if tail_ok else None}
+            "residual_q_a": res_a if tail_ok else None,
+            "residual_q_u": res_u if tail_ok else None}
 
 
 def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"), *,
@@ -101,6 +107,7 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
     loop = realistic_loop(plant, rate=rate, delay=delay, noise_std=noise_std, seed=seed, dt=dt)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
     save = max(1, round(loop.sensor.period / dt))
+    observers = default_observers() + (Balanced(tol=BALANCE_TOL),)
     rows = []
     for sc_name in scenarios:
         sc = entry.scenario(sc_name)
@@ -112,19 +119,18 @@ def hardware_check(plant: str, controllers, scenarios=("near-upright", "paper-1"
                 # the same controller, sensor, elements and compiled observers on both
                 if ph == "underact":
                     r = simulate([loop.true_plant], ctrl, x0, sensor=loop.sensor,
-                                 elements=elements, t_final=t_final, dt=dt,
-                                 save_every=save).run(0)
+                                 elements=elements, observers=observers, t_final=t_final,
+                                 dt=dt, save_every=save).run(0)
                 else:
                     from ..physics.mujoco import simulate_mujoco
 
                     r = simulate_mujoco(loop.true_plant, x0, t_final=t_final, dt=dt,
                                         controller=ctrl, sensor=loop.sensor,
-                                        elements=elements, save_every=save)
+                                        elements=elements, observers=observers,
+                                        save_every=save)
                 m = r.metrics
                 row = _summarize(r.t, r.x, r.u, bool(m["diverged"]), m.get("divergence_reason"),
-                                 m.get("divergence_time_s"), loop, t_final,
-                                 {k: m.get(k) for k in ("settled", "settling_time_s",
-                                                        "peak_abs_u", "control_energy")})
+                                 m.get("divergence_time_s"), loop, t_final, m)
                 row["fraction_saturated"] = m.get("saturated_fraction")
                 if sc.swing_up:  # when the controller took over, and how often it switched
                     row["catch_time_s"] = m.get("catch_time_s")

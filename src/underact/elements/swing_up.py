@@ -7,7 +7,17 @@ QUBE examples, written for a torque or force:
     u = sat(k_e (E - E_r) sign(q_u' cos q_u), u_max),   E = J_p q_u'^2 / 2 + m g l (cos q_u - 1)
 
 (q_u = 0 upright, so E = 0 is the upright at rest and -2 m g l the hanging rest; J_p is the
-pendulum's inertia about its pivot, J + m l^2). A push from the arm changes the pendulum's
+pendulum's inertia about its pivot, J + m l^2). J_p and m g l are the nominal plant's: on a
+unit whose pendulum, damping or motor differ, E = E_r is not the true upright, and the
+pendulum settles into a swing that turns around short of it, where the energy pumped in
+per swing equals what the damping takes. With ``adapt`` > 0 (a deviation from Quanser's
+law) the target learns from each such turnaround: at an apex in the upper half (q_u' changes
+sign with cos q_u > 0) while the swing-up is in charge,
+
+    E_r <- min(E_r + adapt m g l (1 - cos q_apex), E_r(0) + adapt_cap m g l),
+
+integral action on the apex's shortfall, so the swing reaches the upright where the catch
+takes it (docs/hardware.md, measured). A push from the arm changes the pendulum's
 energy at the rate -m l L cos(q_u) q_u' q_a'' (rotary pendulum; the cart-pole likewise),
 so this sign pumps energy in while E < E_r and out above it. From exactly at rest, where
 the law gives 0, the element pushes with +u_max until the pendulum moves.
@@ -15,10 +25,12 @@ the law gives 0, the element pushes with +u_max until the pendulum moves.
 The balancing controller rests (its law is not evaluated and its state is held) while
 the swing-up is in charge, so the run does not stop at |q_u| = pi/2. At a sample instant
 the element hands over (mode 1) once |q_u| < ``catch_in``, and takes charge again if
-|q_u| > ``catch_out`` (> catch_in: the hysteresis). It reads the plant's true state and its
-unwrapped angle: a pendulum that arrives upright at 2 pi is not caught there; it falls
-back and is caught at 0. It logs the first catch time and up to eight switch times
-(``columns``: ``catch_time_s``, ``switches``, ``switch_times_s``).
+|q_u| > ``catch_out`` (> catch_in: the hysteresis). It reads the plant's true state, with
+q_u wrapped to [-pi, pi]: every upright 2 pi k is the same equilibrium, and a pendulum that
+goes over the top is caught at the upright it reaches. The loop then shows the controller,
+the domain checks and the observers q_u wrapped likewise (``wraps_angle``; the kernel's
+``wrap``). It logs the first catch time and up to eight switch times (``columns``:
+``catch_time_s``, ``switches``, ``switch_times_s``).
 """
 
 from __future__ import annotations
@@ -29,21 +41,32 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ..parts import Hooks, check_real, hook, layout, pack_values
+from ..parts import Hooks, check_real, hook, layout, pack_values, wrap_pi
 from ..registry import register_kind
 
 __all__ = ["SwingUpCatch", "swing_up_for", "scenario_elements"]
 
 _P = layout("SwingUp", ("J_p", "mgl", "k_e", "E_r", "u_max", "catch_in", "catch_out", "iu",
-                        "ivu"))
+                        "ivu", "adapt", "adapt_cap"))
 _N_LOG = 8  # switch times kept
-# discrete state: [mode, n_switches, first catch time, switch times (8)]
+# discrete state: [mode, n_switches, first catch time, switch times (8), the energy target
+# E_r (adapted), q_u' at the last sample]
+_D_ER = 3 + _N_LOG
+_D_QD = _D_ER + 1
 
 
 @hook
 def _sample(k, t, u, x, c, d, p):
-    q = x[int(p[_P.iu])]
+    q = wrap_pi(x[int(p[_P.iu])])
+    qd = x[int(p[_P.ivu])]
     if d[0] == 0.0:
+        if p[_P.adapt] > 0.0 and qd * d[_D_QD] < 0.0 and math.cos(q) > 0.0:
+            # an apex short of the upright: raise the target by the shortfall (module doc)
+            e = d[_D_ER] + p[_P.adapt] * p[_P.mgl] * (1.0 - math.cos(q))
+            cap = p[_P.E_r] + p[_P.adapt_cap] * p[_P.mgl]
+            d[_D_ER] = cap if e > cap else e
+        if qd != 0.0:
+            d[_D_QD] = qd
         if abs(q) < p[_P.catch_in]:
             d[0] = 1.0
             n = int(d[1])
@@ -71,7 +94,7 @@ def _apply(t, u, x, c, d, p, dc):
     um = p[_P.u_max]
     if s == 0.0:
         return um, 0.0  # at rest: a push starts the swing
-    v = p[_P.k_e] * (e - p[_P.E_r]) * (1.0 if s > 0.0 else -1.0)
+    v = p[_P.k_e] * (e - d[_D_ER]) * (1.0 if s > 0.0 else -1.0)
     if v > um:
         v = um
     elif v < -um:
@@ -94,11 +117,14 @@ class SwingUpCatch:
     E_r: float = 0.0
     catch_in: float = 0.3
     catch_out: float = 0.6
+    adapt: float = 0.0  # gain of the apex adaptation of E_r (0: Quanser's fixed target)
+    adapt_cap: float = 0.5  # the most E_r may rise, in units of m g l
     hooks = Hooks({"sample": _sample, "apply": _apply})
     kind = "swing-up-catch"
     n_continuous = 0
-    n_discrete = 3 + _N_LOG
+    n_discrete = 3 + _N_LOG + 2
     gates_controller = True
+    wraps_angle = 2  # the controller and the observers see q_u (index 2) wrapped
 
     def __post_init__(self) -> None:
         for f in ("J_p", "mgl", "k_e", "u_max"):
@@ -108,6 +134,8 @@ class SwingUpCatch:
                    hi=math.pi / 2)
         check_real("swing-up ", "catch_out", self.catch_out, lo=0.0, lo_open=True,
                    hi=math.pi / 2)
+        check_real("swing-up ", "adapt", self.adapt, lo=0.0, hi=2.0)
+        check_real("swing-up ", "adapt_cap", self.adapt_cap, lo=0.0, hi=2.0)
         if not self.catch_out > self.catch_in:
             raise ConfigError(f"swing-up catch_out: must exceed catch_in ({self.catch_in:g} "
                               f"rad) for hysteresis, got {self.catch_out!r}")
@@ -117,13 +145,15 @@ class SwingUpCatch:
         return pack_values(_P, {"J_p": self.J_p, "mgl": self.mgl, "k_e": self.k_e,
                                 "E_r": self.E_r, "u_max": self.u_max,
                                 "catch_in": self.catch_in, "catch_out": self.catch_out,
-                                "iu": 2.0, "ivu": 3.0})
+                                "iu": 2.0, "ivu": 3.0, "adapt": self.adapt,
+                                "adapt_cap": self.adapt_cap})
 
     def initial_discrete(self) -> np.ndarray:
-        """Swing-up in charge, no switch yet, no catch (NaN)."""
-        d = np.zeros(3 + _N_LOG)
+        """Swing-up in charge, no switch yet, no catch (NaN), the target E_r."""
+        d = np.zeros(self.n_discrete)
         d[2] = math.nan
-        d[3:] = math.nan
+        d[3:_D_ER] = math.nan
+        d[_D_ER] = self.E_r
         return d
 
     def columns(self, d) -> dict:
@@ -132,7 +162,8 @@ class SwingUpCatch:
         n = int(d[1])
         return {"catch_time_s": float(d[2]), "switches": n,
                 "switch_times_s": [float(v) for v in d[3:3 + min(n, _N_LOG)]],
-                "balancing_at_end": bool(d[0] != 0.0)}
+                "balancing_at_end": bool(d[0] != 0.0),
+                "swing_up_target_mgl": float(d[_D_ER]) / self.mgl}
 
     def energy(self, x) -> np.ndarray:
         """E of the module docstring at states x (..., 4)."""
@@ -143,7 +174,7 @@ class SwingUpCatch:
         """``kind`` and every field: what :meth:`from_dict` reads."""
         return {"kind": self.kind, "J_p": self.J_p, "mgl": self.mgl, "k_e": self.k_e,
                 "u_max": self.u_max, "E_r": self.E_r, "catch_in": self.catch_in,
-                "catch_out": self.catch_out}
+                "catch_out": self.catch_out, "adapt": self.adapt, "adapt_cap": self.adapt_cap}
 
     @classmethod
     def from_dict(cls, d: dict, nominal=None) -> SwingUpCatch:
@@ -151,13 +182,16 @@ class SwingUpCatch:
         return cls(**{k: v for k, v in d.items() if k != "kind"})
 
 
-def swing_up_for(nominal, u_max: float, *, saturate_below: float = 0.2, **kw) -> SwingUpCatch:
+def swing_up_for(nominal, u_max: float, *, saturate_below: float = 0.2, adapt: float = 0.5,
+                 **kw) -> SwingUpCatch:
     """The swing-up for a plant's nominal parameters (J, m, l, g): J_p = J + m l^2, and
-    k_e so that the push saturates while |E - E_r| > ``saturate_below`` m g l."""
+    k_e so that the push saturates while |E - E_r| > ``saturate_below`` m g l; the target
+    adapts from each apex with gain ``adapt`` (0.5, chosen on the QUBE's rig draws of seed
+    0: 100 of 100 caught and held, against 34 of 40 with 0; docs/hardware.md)."""
     J_p = nominal.J + nominal.m * nominal.l ** 2
     mgl = nominal.m * nominal.g * nominal.l
     return SwingUpCatch(J_p=J_p, mgl=mgl, k_e=u_max / (saturate_below * mgl), u_max=u_max,
-                        **kw)
+                        adapt=adapt, **kw)
 
 
 def scenario_elements(scenario, entry, nominal) -> tuple:

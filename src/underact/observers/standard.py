@@ -13,6 +13,10 @@ Residual            ``residual_<state>``: max |position| over the last ``window`
 SaturatedFraction   ``saturated_fraction``: the fraction of the run with an element limiting
 ==================  ==========================================================================
 
+A position the loop treats as an angle on the circle (``ObserverContext.periodic_indices``:
+the pendulum of a swing-up, caught at whichever upright it reaches) is judged wrapped to
+[-pi, pi]: 2 pi is upright.
+
 A quantity a run did not measure is NaN: the integrals and residuals of a diverged run,
 the residuals of a run stopped early, the settling time of a run that did not settle.
 """
@@ -24,7 +28,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..parts import Hooks, check_real, hook
+from ..parts import Hooks, check_real, hook, wrap_pi
 from ..registry import register_kind
 
 __all__ = ["ObserverBase", "Settling", "PeakAbsInput", "ControlEnergy", "ISE", "Residual",
@@ -42,6 +46,14 @@ class ObserverContext:
     t_final: float
     state_names: tuple
     position_indices: tuple
+    # positions judged on the circle (wrapped to [-pi, pi]): the angle of a pendulum that a
+    # gating element catches at any upright (docs/hardware.md); () = none
+    periodic_indices: tuple = ()
+
+    def positions(self) -> list:
+        """The positions' indices in X, then a flag per position (1: wrapped), as packed."""
+        idx = self.position_indices
+        return [*idx, *(1.0 if i in self.periodic_indices else 0.0 for i in idx)]
 
 
 class ObserverBase:
@@ -68,12 +80,22 @@ class ObserverBase:
         return cls(**{k: v for k, v in d.items() if k != "kind"})
 
 
+@hook
+def _position(X, p, base, n, j):
+    """Position j of X by the packed layout p[base:]: n indices, then n wrap flags
+    (ObserverContext.positions)."""
+    v = X[int(p[base + j])]
+    if p[base + n + j] != 0.0:
+        return wrap_pi(v)
+    return v
+
+
 # --- settling -----------------------------------------------------------------------------------
 @hook
 def _settle_exceeds(p, X):
     n = int(p[3])
     for j in range(n):
-        if abs(X[int(p[4 + j])]) >= p[0]:
+        if abs(_position(X, p, 4, n, j)) >= p[0]:
             return True
     return False
 
@@ -109,10 +131,10 @@ class Settling(ObserverBase):
         check_real("", "settle_hold", self.hold, lo=0.0)
 
     def packed(self, ctx) -> np.ndarray:
-        """[tol, hold (s), stop early (1 or 0), number of positions, their indices in X]."""
-        idx = ctx.position_indices
-        return np.array([self.tol, self.hold, 1.0 if self.stop_early else 0.0, len(idx), *idx],
-                        dtype=np.float64)
+        """[tol, hold (s), stop early (1 or 0), number of positions, their indices in X, a
+        wrap flag per position]."""
+        return np.array([self.tol, self.hold, 1.0 if self.stop_early else 0.0,
+                         len(ctx.position_indices), *ctx.positions()], dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
         """[time of the last step with a position outside the band], -1 while there is none."""
@@ -204,8 +226,9 @@ def _ise_start(acc, p, t, X, u, u_cmd, flag):
 
 @hook
 def _ise_update(acc, p, t, dt, X, u, u_cmd, flag):
-    for j in range(int(p[0])):
-        v = X[int(p[1 + j])]
+    n = int(p[0])
+    for j in range(n):
+        v = _position(X, p, 1, n, j)
         acc[j] += dt * v * v
     return False
 
@@ -219,9 +242,8 @@ class ISE(ObserverBase):
     kind = "ise"
 
     def packed(self, ctx) -> np.ndarray:
-        """[number of positions, their indices in X]."""
-        idx = ctx.position_indices
-        return np.array([len(idx), *idx], dtype=np.float64)
+        """[number of positions, their indices in X, a wrap flag per position]."""
+        return np.array([len(ctx.position_indices), *ctx.positions()], dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
         """One integral per position, from 0."""
@@ -244,9 +266,10 @@ def _resid_start(acc, p, t, X, u, u_cmd, flag):
 
 @hook
 def _resid_update(acc, p, t, dt, X, u, u_cmd, flag):
+    n = int(p[1])
     if t >= p[0]:  # p[0]: start of the window
-        for j in range(int(p[1])):
-            v = abs(X[int(p[2 + j])])
+        for j in range(n):
+            v = abs(_position(X, p, 2, n, j))
             if v > acc[j]:
                 acc[j] = v
     return False
@@ -265,9 +288,10 @@ class Residual(ObserverBase):
         check_real("", "residual_window", self.window, lo=0.0)
 
     def packed(self, ctx) -> np.ndarray:
-        """[start of the window t_final - window (s), number of positions, their indices]."""
-        idx = ctx.position_indices
-        return np.array([ctx.t_final - self.window, len(idx), *idx], dtype=np.float64)
+        """[start of the window t_final - window (s), number of positions, their indices, a
+        wrap flag per position]."""
+        return np.array([ctx.t_final - self.window, len(ctx.position_indices),
+                         *ctx.positions()], dtype=np.float64)
 
     def initial(self, ctx) -> np.ndarray:
         """One running max |q| per position, from 0."""

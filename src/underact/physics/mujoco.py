@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError
+from ..parts import wrap_pi
 from ..registry import plant_for
 
 __all__ = ["EPS", "mujoco_model", "joint_addresses", "mass_matrix", "simulate_mujoco",
@@ -152,6 +153,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
                       np.array(e.initial_discrete(), float)))
     gates = [i for i, e in enumerate(elements) if getattr(e, "gates_controller", False)]
     gate = gates[0] if gates else None
+    wrap = int(getattr(elements[gate], "wraps_angle", -1)) if gate is not None else -1
     c_empty = np.zeros(0)
     if sensor is not None:
         if controller is None:
@@ -173,7 +175,8 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
     obs = tuple(observers) if observers is not None else default_observers(
         stop_on_settle=stop_on_settle)
     ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(model.state_names),
-                          position_indices=tuple(model.position_indices))
+                          position_indices=tuple(model.position_indices),
+                          periodic_indices=(wrap,) if wrap >= 0 else ())
     o_hooks = [(o.hooks["start"], o.hooks["update"], np.asarray(o.packed(ctx), float),
                 np.array(o.initial(ctx), float)) for o in obs]
     ts, xs, us = [], [], []
@@ -196,11 +199,15 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
             g_sample, _, g_p, g_d = elems[gate]
             g_sample(k, t, 0.0, x, c_empty, g_d, g_p)
             active = g_d[0] != 0.0
-        if law is not None and active and not (in_domain(x, nf_p) and in_domain(y, nf_p)):
+        xc, yc = x, y
+        if wrap >= 0 and active:  # as the kernel: the controller sees the angle wrapped
+            xc, yc = x.copy(), y.copy()
+            xc[wrap], yc[wrap] = wrap_pi(x[wrap]), wrap_pi(y[wrap])
+        if law is not None and active and not (in_domain(xc, nf_p) and in_domain(yc, nf_p)):
             diverged, t_div, reason = True, t, "left the normal form's domain"
             break
         if law is not None and active:
-            uk, k1 = law(t, y, w)
+            uk, k1 = law(t, yc, w)
         elif law is not None:  # the controller rests: u_cmd = 0, its state held
             uk, k1 = 0.0, np.zeros_like(w)
         elif u is not None:
@@ -229,7 +236,7 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
         if k == n_steps or stopped:
             break
         if law is not None and active:  # RK4 on w with x (or y) held
-            w = law.advance(t, y, w, dt, k1)
+            w = law.advance(t, yc, w, dt, k1)
         d.ctrl[0] = uk
         d.qfrc_applied[:] = 0.0
         if disturbance is not None:

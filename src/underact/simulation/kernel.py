@@ -22,7 +22,9 @@ arrays are allocated once per run in ``run_batch``, and every view into them, or
 per-run rows of the parameter and state tables, costs no atomic operation.
 
 Layout of the int64 vector ``LAY`` (slot numbers are fixed per combination):
-``[nx, nx+nw, <element c bounds>, <P bounds per part>, <D bounds>, <ACC bounds>, nz, n_scratch]``
+``[nx, nx+nw, <element c bounds>, <P bounds per part>, <D bounds>, <ACC bounds>, nz, n_scratch,
+n_view]`` (S[n_scratch:n_view]: the state the controller sees with a periodic angle wrapped,
+where a gating element asks for it)
 """
 
 from __future__ import annotations
@@ -63,6 +65,9 @@ class KernelSpec:
     observers: tuple = ()  # Hooks with "start", "update"
     sensors: tuple = ()  # at most one: Hooks with "measure" (the controller sees its output)
     gate: int = -1  # index of the element whose d[0] switches the controller on (-1: none)
+    # state index of an angle that the gated controller, and the domain checks, see wrapped
+    # to [-pi, pi): every upright 2 pi k is the same equilibrium (-1: none)
+    wrap: int = -1
 
     def hook_functions(self) -> dict:
         """The injected globals: name in the generated source -> dispatcher."""
@@ -71,6 +76,10 @@ class KernelSpec:
             g |= {"NF_IN_DOMAIN": self.normal_form["in_domain"],
                   "NF_TO_NORMAL": self.normal_form["to_normal"],
                   "CTRL_LAW": self.controller["law"], "CTRL_CHECK": self.controller["check"]}
+        if self.wrap >= 0:
+            from ..parts import wrap_pi
+
+            g["WRAP_PI"] = wrap_pi
         for i, e in enumerate(self.elements):
             g |= {f"E{i}_SAMPLE": e["sample"], f"E{i}_APPLY": e["apply"]}
         for i, m in enumerate(self.sensors):
@@ -104,7 +113,7 @@ class Slots:
         self.ds_end = take(n_s)  # D: the sensor's discrete state first, then the elements'
         self.d_end = take(n_e)
         self.a_end = take(n_o)
-        self.nz, self.n_scratch = take(2)
+        self.nz, self.n_scratch, self.n_view = take(3)
         self.size = pos
 
 
@@ -225,7 +234,7 @@ def run_batch(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
     such calls on its threads (run_blocks; no parfor to compile). Each run's arithmetic is
     exactly that of a single run, so a batch equals a loop of single runs bit for bit."""
     nX = X.shape[1]
-    S = np.empty(max(1, LAY[{n_scratch}]))
+    S = np.empty(max(1, LAY[{n_view}]))
     work = np.empty((5, nX))
     for b in range(b0, b1):
         if META[b, {STATUS}] == 0:
@@ -260,6 +269,8 @@ def _views(spec: KernelSpec, s: Slots) -> tuple[list, list]:
         views += [("pnf", f"P[{_bounds(s.p_dist, s.p_nf)}]"),
                   ("pc", f"P[{_bounds(s.p_nf, s.p_ctrl)}]"),
                   ("z", f"S[{_bounds(None, s.nz)}]"), ("sc", f"S[{_bounds(s.nz, s.n_scratch)}]")]
+        if spec.wrap >= 0:
+            views.append(("yv", f"S[{_bounds(s.n_scratch, s.n_view)}]"))
     p_prev, d_prev = s.p_ctrl, None
     for i in range(len(spec.sensors)):
         views += [(f"ps{i}", f"P[{_bounds(p_prev, s.p_sens[i])}]"),
@@ -317,16 +328,34 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                 "    else:",
             ]
             ind = "        "
+        if spec.wrap >= 0:  # the controller sees the angle wrapped (copies into yv)
+            if g < 0:
+                raise ValueError("a wrapped angle needs a gating element")
+            iw = int(spec.wrap)
+
+            def wrapped(src):
+                return [f"{ind}for j in range(yv.shape[0]):",
+                        f"{ind}    yv[j] = {src}[j]",
+                        f"{ind}yv[{iw}] = WRAP_PI({src}[{iw}])"]
+
+            body += wrapped("x") + [f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
+                                    f"{ind}    return 0.0, 0.0, 0.0, 1"]
+            if spec.sensors:
+                body += wrapped("y") + [f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
+                                        f"{ind}    return 0.0, 0.0, 0.0, 1"]
+            y_ctrl = "yv"
+        else:
+            body += [
+                f"{ind}if not NF_IN_DOMAIN(x, pnf):",
+                f"{ind}    return 0.0, 0.0, 0.0, 1",
+            ]
+            if spec.sensors:
+                body += [f"{ind}if not NF_IN_DOMAIN(y, pnf):",
+                         f"{ind}    return 0.0, 0.0, 0.0, 1"]
+            y_ctrl = "y"
         body += [
-            f"{ind}if not NF_IN_DOMAIN(x, pnf):",
-            f"{ind}    return 0.0, 0.0, 0.0, 1",
-        ]
-        if spec.sensors:
-            body += [f"{ind}if not NF_IN_DOMAIN(y, pnf):",
-                     f"{ind}    return 0.0, 0.0, 0.0, 1"]
-        body += [
-            f"{ind}NF_TO_NORMAL(y, pnf, z)",
-            f"{ind}u_cmd = CTRL_LAW(t, y, z, w, pc, dw, sc)",
+            f"{ind}NF_TO_NORMAL({y_ctrl}, pnf, z)",
+            f"{ind}u_cmd = CTRL_LAW(t, {y_ctrl}, z, w, pc, dw, sc)",
         ]
     else:
         body.append("    u_cmd = 0.0")
@@ -363,7 +392,7 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                       f"                st = CTRL_CHECK(tmp[LAY[{s.x_end}]:LAY[{s.w_end}]], pc)")
     view_defs = "\n".join(f"    {n} = {e}" for n, e in views + obs_views)
     src += _TEMPLATE_RUN.format(
-        n_scratch=s.n_scratch, view_defs=view_defs, views=view_names,
+        n_view=s.n_view, view_defs=view_defs, views=view_names,
         obs_start="\n".join(obs_start) or "        pass",
         obs_update="\n".join(obs_update) or "        pass", ctrl_check=ctrl_check,
         STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS, N_SAVED=META_N_SAVED,
@@ -647,7 +676,7 @@ def run_lanes(XL, DL, ACCL, PL, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_
     several such calls on its threads: no parfor to compile). XL, DL, ACCL, PL: (blocks,
     entries, W); NU: (blocks, 1), set when a block needs the scalar path."""
     nX = XL.shape[1]
-    S = np.empty((max(1, LAY[{n_scratch}]), W))
+    S = np.empty((max(1, LAY[{n_view}]), W))
     work = np.empty((5, nX, W))
     for blk in range(blk0, blk1):
         if NU[blk, 0] == 0.0:
@@ -741,7 +770,7 @@ def _lane_source(spec: KernelSpec, width: int):
         views=", ".join(view_names),
         obs_start="\n".join(obs_start) or "        pass",
         obs_update="\n".join(obs_update) or "        pass", ctrl_check=ctrl_check,
-        n_scratch=s.n_scratch, STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS,
+        n_view=s.n_view, STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS,
         N_SAVED=META_N_SAVED, U_PREV=META_U_PREV)
     return head, run, mod, s
 

@@ -229,18 +229,21 @@ def simulate(
             raise ConfigError("sensor: a sensor needs a controller (it feeds the controller)")
         _same_type("sensor", sensors)
     p0 = plants[0]
-    ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(p0.state_names),
-                          position_indices=tuple(p0.position_indices))
-    obs = tuple(observers) if observers is not None else default_observers(
-        settle_tol=settle_tol, settle_hold=settle_hold, residual_window=residual_window,
-        stop_on_settle=stop_on_settle)
-
     gates = [i for i, e in enumerate(elems_per_run[0]) if getattr(e, "gates_controller", False)]
     if len(gates) > 1:
         raise ConfigError("elements: at most one element may switch the controller on and off")
     gate = gates[0] if gates else -1
     if gate >= 0 and elems_per_run[0][gate].n_continuous:
         raise ConfigError("elements: a switching element cannot have continuous state")
+    # a gating element that catches at every upright: the controller, the domain checks and
+    # the observers see that angle wrapped to [-pi, pi]
+    wrap = int(getattr(elems_per_run[0][gate], "wraps_angle", -1)) if gate >= 0 else -1
+    ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(p0.state_names),
+                          position_indices=tuple(p0.position_indices),
+                          periodic_indices=(wrap,) if wrap >= 0 else ())
+    obs = tuple(observers) if observers is not None else default_observers(
+        settle_tol=settle_tol, settle_hold=settle_hold, residual_window=residual_window,
+        stop_on_settle=stop_on_settle)
     nfs = [None] * B
     if closed:
         _same_type("controller", inner)
@@ -309,7 +312,8 @@ def simulate(
                         controller=type(inner[0]).hooks if closed else None,
                         elements=tuple(type(e).hooks for e in elems_per_run[0]),
                         observers=tuple(type(o).hooks for o in obs),
-                        sensors=(type(sensors[0]).hooks,) if has_sensor else (), gate=gate)
+                        sensors=(type(sensors[0]).hooks,) if has_sensor else (), gate=gate,
+                        wrap=wrap if closed else -1)
     kern = K.build_kernel(spec)
     s = kern.slots
     LAY = np.zeros(s.size, dtype=np.int64)
@@ -336,6 +340,7 @@ def simulate(
         LAY[slot] = pos
     LAY[s.nz] = nz
     LAY[s.n_scratch] = nz + n_scratch
+    LAY[s.n_view] = nz + n_scratch + (nx if closed and wrap >= 0 else 0)
 
     P = np.ascontiguousarray(np.concatenate([pp, pd_, pn, pc] + ps + pe + po, axis=1))
     X = np.ascontiguousarray(np.concatenate([np.stack(x0), W0] + ce, axis=1))
