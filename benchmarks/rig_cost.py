@@ -6,9 +6,9 @@
 Runs the same Monte Carlo study (the same draws, controller, horizon and engine path) in
 ``--loop ideal`` and ``--loop rig``, each once to compile (or load) its kernel and once
 timed, in this one process, and prints both wall times and their ratio. Each study is
-timed twice: with the ideal loop's early exit (its default: a run stops once settled) and
-with every run to the horizon (the rig always runs to the horizon: ``balanced`` is judged
-over the last second), so the ratio of the engine alone is beside the ratio a user sees.
+timed twice: with its early exit (the default: in the ideal loop a run stops once settled,
+on the rig once its pendulum has stayed within 0.01 rad for 2 s, balanced) and with every
+run to the horizon, so the ratio of the engine alone is beside the ratio a user sees.
 """
 
 import argparse
@@ -38,7 +38,9 @@ def main() -> None:
     specs = {"ideal, early exit": MonteCarloSpec(runs=a.runs, loop="ideal", **base),
              "ideal, to the horizon": MonteCarloSpec(runs=a.runs, loop="ideal",
                                                      early_exit=False, **base),
-             "rig": MonteCarloSpec(runs=a.runs, loop="rig", **base)}
+             "rig, early exit": MonteCarloSpec(runs=a.runs, loop="rig", **base),
+             "rig, to the horizon": MonteCarloSpec(runs=a.runs, loop="rig", early_exit=False,
+                                                   **base)}
     for spec in specs.values():  # compile or load every kernel first: not timed
         timed(MonteCarloSpec(**{**spec.to_dict(), "runs": 4, "chunk": 4,
                                 "controllers": spec.controllers, "levels": spec.levels,
@@ -47,8 +49,8 @@ def main() -> None:
     print(f"{a.plant} {a.scenario}, {a.runs} runs of {a.controller}, seed {a.seed}")
     for k, w in wall.items():
         print(f"  {k:24s} {w:7.1f} s")
-    print(f"rig / ideal (early exit):    {wall['rig'] / wall['ideal, early exit']:.2f}x")
-    print(f"rig / ideal (to the horizon): {wall['rig'] / wall['ideal, to the horizon']:.2f}x")
+    for mode in ("early exit", "to the horizon"):
+        print(f"rig / ideal ({mode}): {wall[f'rig, {mode}'] / wall[f'ideal, {mode}']:.2f}x")
 
 
 if __name__ == "__main__":

@@ -263,3 +263,69 @@ def test_a_rig_roa_map_puts_each_start_through_the_rigs_nominal_unit():
                            elements=lr.elements, observers=lr.observers, t_final=1.5)
             assert m.settled[i, j] == bool(one["balanced"][0]), (phi, w)
     assert m.settled.any() and not m.settled.all()  # the grid reaches past the rig's region
+
+
+@pytest.mark.slow  # rig kernels of their own (in .ci/run)
+def test_compare_and_analyze_run_in_the_loop_they_are_given():
+    """``compare --loop rig`` runs the nominal unit with the rig's design first and judges it
+    ``balanced``; ``analyze --loop rig`` measures the same draws in the rig's loop: from
+    0.5 rad LQR diverges on no draw with exact state and unlimited torque (peaks above
+    0.5 N m), and under the amplifier it peaks below 0.1 N m and loses draws (the loop is
+    applied, not only named)."""
+    from underact.analysis.compare import compare_controllers, run_compare
+    from underact.analysis.robust_study import robust_study
+
+    assert compare_controllers(QUBE, "rig")[0] == "hardware"
+    assert "hardware" not in compare_controllers(QUBE, "ideal")
+    runs = run_compare(["near-upright"], [QUBE], ["hardware", "lqr"], t_final=3.0,
+                       loop=RigLoop(spread=False))
+    recs = [r.record() for r in runs]
+    assert [r["loop"] for r in recs] == ["rig", "rig"]
+    assert all(r["balanced"] for r in recs) and all(r["balance_residual_phi"] < 0.05
+                                                   for r in recs)
+    with pytest.raises(ConfigError, match="--u-max"):
+        run_compare(["near-upright"], [QUBE], ["lqr"], u_max=1.0, loop=RigLoop())
+    kw = {"n_plants": 8, "seed": 3, "t_final": 3.0}
+    ideal = robust_study(QUBE, ["lqr"], ["tilted"], **kw).studies[0].outcomes[0]
+    rig_study = robust_study(QUBE, ["lqr"], ["tilted"], loop=RigLoop(), **kw)
+    rig = rig_study.studies[0].outcomes[0]
+    assert ideal.success_name == "settled" and rig.success_name == "balanced"
+    assert ideal.n_diverged == 0 and rig.n_diverged > 0
+    assert ideal.peak_abs_u_quantile(0.5) > 0.5 > 0.1 > np.nanmax(rig.peak_abs_u)
+    assert rig.residual is not None and rig_study.to_dict()["loop"]["name"] == "rig"
+    assert "balanced (95 % CI)" in rig_study.describe()
+
+
+@pytest.mark.slow  # rig kernels of their own (in .ci/run)
+@pytest.mark.engine_path
+def test_the_rig_early_exit_against_the_trajectory():
+    """With the rig's early exit a run that holds the pendulum within the exit band for the
+    hold stops there, balanced, its residual the max |phi| of the saved trajectory over that
+    hold; the same run without it goes to the horizon, balanced; a run that never enters the
+    band (``tuned``'s limit cycle on the rig) is not stopped (scalar path, every step saved)."""
+    from underact.observers.rig import BALANCE_WINDOW, EXIT_BAND, EXIT_HOLD
+
+    entry = plant_entry(QUBE)
+    rig = RigLoop(spread=False)
+    x0 = np.array([0.0, 0.0, 0.2, 0.0])
+    out = {}
+    for name in ("hardware", "tuned"):
+        ctrl = make_controller(name, QUBE, entry.params())
+        for exit_ in (True, False):
+            lr = rig.runs(entry, entry.params(), [{}], [0], seed=2, n_total=1, t_final=6.0,
+                          early_exit=exit_)
+            t = simulate(lr.plants, ctrl, x0, sensor=lr.sensors, elements=lr.elements,
+                         observers=lr.observers, t_final=6.0, save_every=1, lanes=1)
+            out[name, exit_] = (t.run(0), t.to_pandas().iloc[0])
+    r, row = out["hardware", True]
+    assert row["balanced"] and r.t[-1] < 6.0 and row["balance_exit_s"] == pytest.approx(r.t[-1])
+    hold = r.t >= r.t[-1] - EXIT_HOLD + 1e-9
+    last = r.t > r.t[-1] - BALANCE_WINDOW + 1e-9  # the residual: the hold's last second
+    assert np.abs(r.x[hold, 2]).max() < EXIT_BAND
+    assert row["balance_residual_phi"] == pytest.approx(np.abs(r.x[last, 2]).max(), abs=1e-12)
+    assert row["balance_residual_phi"] < EXIT_BAND
+    full, frow = out["hardware", False]
+    assert frow["balanced"] and full.t[-1] == pytest.approx(6.0) and np.isnan(frow["balance_exit_s"])
+    for exit_ in (True, False):
+        tr, trow = out["tuned", exit_]
+        assert not trow["balanced"] and tr.t[-1] == pytest.approx(6.0)

@@ -399,15 +399,24 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .analysis.compare import available_controllers, default_plants, run_compare, write_compare
+    from .analysis.compare import (
+        check_loop,
+        compare_controllers,
+        default_plants,
+        rig_plants,
+        run_compare,
+        write_compare,
+    )
 
     scenarios = args.scenarios or None
-    plants = [args.plant] if args.plant else list(default_plants())
+    loop = _loop_from_args(args, plant_entry(args.plant) if args.plant else None, spread=False)
+    rig = check_loop(loop, args.u_max)
+    plants = [args.plant] if args.plant else list(rig_plants() if rig else default_plants())
     for p in plants:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
     extra = list(args.controller or [])
-    names = {p: available_controllers(p) + extra for p in plants}
+    names = {p: compare_controllers(p, loop.name) + extra for p in plants}
     for p in plants:
         _check_controllers(names[p], p, u_max=args.u_max)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
@@ -416,7 +425,7 @@ def cmd_compare(args) -> int:
     try:
         for p in plants:
             run_compare(scenarios, [p], names[p], u_max=args.u_max, dt=args.dt,
-                        t_final=args.t_final, progress=_progress(args), into=runs)
+                        t_final=args.t_final, progress=_progress(args), into=runs, loop=loop)
     except KeyboardInterrupt:
         if runs:
             write_compare(Path(args.out), runs)
@@ -424,6 +433,8 @@ def cmd_compare(args) -> int:
               file=sys.stderr)
         return 130
     write_compare(Path(args.out), runs)
+    if rig:
+        print(loop.describe() + " (the nominal unit)")
     print(format_compare([r.record() for r in runs]))
     print(f"\nwrote {args.out}/compare.csv, compare.json, overlay_*.png, decay.png "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -431,8 +442,10 @@ def cmd_compare(args) -> int:
 
 
 def format_compare(records: list[dict]) -> str:
+    rig = any("balanced" in r for r in records)  # the rig's success, where a run has it
     cols = [("plant", "plant", None), ("scenario", "scenario", None),
-            ("controller", "controller", None), ("settled", "settled", None),
+            ("controller", "controller", None),
+            ("balanced", "balanced", None) if rig else ("settled", "settled", None),
             ("settling_time_s", "t_s (s)", ".4g"), ("peak_abs_u", "peak |u|", ".3g"),
             ("control_energy", "∫u²", ".3g"), ("ise", "ISE (q_a, q_u)", ".3g"),
             ("residual", "residual |q_a|, |q_u|", ".2g"),
@@ -467,7 +480,9 @@ def cmd_analyze(args) -> int:
     scenarios = args.scenarios or ["near-upright"]
     for sc in scenarios:
         entry.scenario(sc)  # fail before creating anything
-    controllers = args.controller or ["tuned", "backstepping", "sliding-mode", "lqr"]
+    loop = _loop_from_args(args, entry)
+    controllers = (_study_controllers(args, entry, loop) if loop.name == "rig" else
+                   args.controller or ["tuned", "backstepping", "sliding-mode", "lqr"])
     _check_controllers(controllers, args.plant, warn=False)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -475,7 +490,7 @@ def cmd_analyze(args) -> int:
     t0 = time.perf_counter()
     study = robust_study(args.plant, controllers, scenarios, spread=args.uncertainty,
                          n_plants=args.plants, seed=args.seed, t_final=args.t_final,
-                         dt=args.dt, progress=log)
+                         dt=args.dt, progress=log, loop=loop)
     doc = {"version": __version__, "command": "analyze", **study.to_dict()}
     from .jsonsafe import dumps
 
@@ -575,6 +590,12 @@ def cmd_montecarlo(args) -> int:
              _fmt(s["peak_abs_u"]["median"], ".3g"), _fmt(s["peak_abs_u"]["p95"], ".3g")]
             for s in summary]
     print(f"{loop.describe()}")
+    if rig and spec.early_exit:
+        from .observers.rig import EXIT_BAND, EXIT_HOLD
+
+        print(f"early exit: a run whose |q_u| stays below {EXIT_BAND:g} rad for {EXIT_HOLD:g} s "
+              f"stops there, balanced; its residual and clipped time are measured up to "
+              f"the exit (--no-early-exit: to the horizon)")
     print(_align(["uncertainty", "controller", f"{crit} (95 % CI)", "diverged",
                   "neither",
                   "median residual |q_u|" if rig else "median t_s (s)",
@@ -974,6 +995,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also compare this .toml design (repeatable)")
     c.add_argument("--out", default="compare", help="output directory (default: %(default)s)")
     c.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_loop_options(c, spread=False)
     c.set_defaults(func=cmd_compare)
 
     t = sub.add_parser("tune", help="search lambda, spread and Gamma to minimise settling "
@@ -1020,7 +1042,8 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     an.add_argument("--controller", action="append", metavar="NAME",
                     help="controller name or .toml design, repeatable (default: tuned, "
-                         "backstepping, sliding-mode, lqr)")
+                         "backstepping, sliding-mode, lqr; with --loop rig the rig's design "
+                         "and lqr)")
     _uncertainty_args(an, plants=300, when="")
     an.add_argument("--seed", type=_seed_arg(), default=1, help="seed of the draws (default: "
                     "%(default)s)")
@@ -1030,6 +1053,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--out", default="results/analyze", help="output folder "
                     "(default: %(default)s)")
     an.add_argument("--no-progress", action="store_true")
+    _add_loop_options(an, spread=True)
     an.set_defaults(func=cmd_analyze)
 
     mc = sub.add_parser("montecarlo", help="Monte Carlo over sampled plants: success with "
@@ -1067,8 +1091,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "[LOW, HIGH] times the plant's disturbance scale (m g l), replacing "
                          "the scenario's")
     mc.add_argument("--no-early-exit", action="store_true",
-                    help="run every run to the horizon (default: stop once settled; a "
-                         "diverged run always stops)")
+                    help="run every run to the horizon (default: stop once settled, on the "
+                         "rig once the pendulum has stayed within 0.01 rad for 2 s, balanced; "
+                         "a diverged run always stops)")
     mc.add_argument("--lanes", type=_lanes_arg, default=None,
                     help="the engine path of every chunk: 4 or 8 runs per SIMD vector, or 1 "
                          "(scalar); default: this machine's choice when the study starts, "

@@ -153,9 +153,11 @@ class IdealLoop(_LoopBase):
     success = "settled"
 
     def runs(self, entry, nominal, factors, run_ids, *, seed: int, n_total: int,
-             scenario=None, t_final: float, dt: float = 1e-4) -> LoopRuns:
+             scenario=None, t_final: float, dt: float = 1e-4,
+             early_exit: bool = False) -> LoopRuns:
         """The runs of a study: ``factors`` one dict of mechanical factors per run (the
-        other arguments are the rig's; the ideal loop draws nothing)."""
+        other arguments are the rig's; the ideal loop draws nothing, and its early exit is
+        the simulation's ``stop_on_settle``)."""
         from .elements.swing_up import scenario_elements
 
         plants = [nominal.perturbed(**f) if f else nominal for f in factors]
@@ -247,13 +249,17 @@ class RigLoop(_LoopBase):
         return (*before, self.hold(dt), *between,
                 DCMotor(entry.motor if motor is None else motor, nominal=entry.motor))
 
-    def observers(self, entry) -> tuple:
-        """The standard metrics, ``balanced``, and the entry's track limit where it has one
-        (no early stop: ``balanced`` is judged over the run's last second)."""
-        from .observers.rig import Balanced, TrackLimit
+    def observers(self, entry, *, early_exit: bool = False) -> tuple:
+        """The standard metrics, ``balanced``, and the entry's track limit where it has one.
+        ``balanced`` is judged over the run's last second; with ``early_exit`` a run whose
+        pendulum stays within EXIT_BAND (a fifth of the tolerance) for EXIT_HOLD seconds
+        stops there, balanced (``Balanced``)."""
+        from .observers.rig import BALANCE_TOL, EXIT_BAND, EXIT_HOLD, Balanced, TrackLimit
         from .observers.standard import default_observers
 
-        obs = default_observers(stop_on_settle=False) + (Balanced(tol=self.balance_tol),)
+        band = EXIT_BAND * self.balance_tol / BALANCE_TOL if early_exit else 0.0
+        obs = default_observers(stop_on_settle=False) + (
+            Balanced(tol=self.balance_tol, exit_band=band, exit_hold=EXIT_HOLD),)
         if entry.track_limit is not None:
             obs += (TrackLimit(float(entry.track_limit), index=0),)
         return obs
@@ -280,9 +286,11 @@ class RigLoop(_LoopBase):
         return p, (motor.perturbed(**motor_f) if motor_f else motor), drawn
 
     def runs(self, entry, nominal, factors, run_ids, *, seed: int, n_total: int,
-             scenario=None, t_final: float, dt: float = 1e-4) -> LoopRuns:
+             scenario=None, t_final: float, dt: float = 1e-4,
+             early_exit: bool = False) -> LoopRuns:
         """The runs of a study: ``factors`` one dict of mechanical factors per run, applied
-        to the rig's nominal true plant; then each run's rig draw."""
+        to the rig's nominal true plant; then each run's rig draw. ``early_exit``: the
+        observers' (:meth:`observers`)."""
         from .elements.swing_up import scenario_elements
 
         self.check_entry(entry)
@@ -297,7 +305,8 @@ class RigLoop(_LoopBase):
             sensors.append(self.sensor(entry, dt, int(row[k])))
             elements.append(self.chain(entry, dt, motor, before=own))
             draws.append(drawn)
-        return LoopRuns(plants, sensors, elements, self.observers(entry), draws)
+        return LoopRuns(plants, sensors, elements,
+                        self.observers(entry, early_exit=early_exit), draws)
 
     def describe(self) -> str:
         """One line: what the loop is and its success."""

@@ -15,7 +15,8 @@ from ..simulation.table import SimulationResult
 from .finite_time import lemma1_bound
 
 __all__ = ["CompareRun", "run_compare", "write_compare", "default_controllers",
-           "default_plants", "available_controllers"]
+           "default_plants", "available_controllers", "rig_plants", "compare_controllers",
+           "check_loop"]
 
 BASE_KEYS = ("plant", "scenario", "controller", "settled", "settling_time_s", "peak_abs_u",
              "control_energy", "final_theta_hat_norm", "diverged", "divergence_time_s",
@@ -47,12 +48,17 @@ class CompareRun:
     result: SimulationResult
     u_max: float | None
     lemma1: object
+    loop: str = "ideal"
 
     def record(self) -> dict:
-        """The run's summary, every position's ISE and residual, saturation, Lemma 1."""
+        """The run's summary, every position's ISE and residual, saturation, Lemma 1, the
+        loop it ran in and, on the rig, ``balanced`` with its residuals."""
         m = self.result.metrics
         rec = {"plant": self.plant, "scenario": self.scenario, "controller": self.controller,
-               **{k: m.get(k) for k in BASE_KEYS[3:]}}
+               "loop": self.loop, **{k: m.get(k) for k in BASE_KEYS[3:]}}
+        if "balanced" in m:
+            rec["balanced"] = m["balanced"]
+            rec.update({k: v for k, v in m.items() if k.startswith("balance_residual_")})
         names = [self.result.state_names[i] for i in (0, 2)]
         rec["positions"] = names
         for n in names:
@@ -79,34 +85,70 @@ def available_controllers(plant: str) -> list[str]:
     return out
 
 
+def rig_plants() -> tuple[str, ...]:
+    """The registered plants that have a rig (a motor and encoders in their entry)."""
+    return tuple(p for p in plant_names()
+                 if plant_entry(p).motor is not None
+                 and plant_entry(p).encoder_resolution is not None)
+
+
+def check_loop(loop, u_max) -> bool:
+    """True on the rig; a ConfigError for ``u_max`` there (the amplifier is the limit)."""
+    from ..errors import ConfigError
+
+    rig = loop is not None and loop.name == "rig"
+    if rig and u_max is not None:
+        raise ConfigError("--u-max: not with --loop rig (the rig's amplifier is the limit)")
+    return rig
+
+
+def compare_controllers(plant: str, loop_name: str = "ideal") -> list[str]:
+    """The controllers compared by default on ``plant``: :func:`available_controllers`, and
+    on the rig the plant's rig design first where it is not among them (``hardware``)."""
+    from ..controllers.presets import default_controller
+
+    names = available_controllers(plant)
+    own = default_controller(plant_entry(plant), loop_name)
+    return names if own in names else [own, *names]
+
+
 def run_compare(scenarios=None, plants=None, controllers=None, *,
                 u_max: float | None = None, dt: float = 1e-4, t_final: float | None = None,
-                progress: bool = False, into: list | None = None) -> list[CompareRun]:
+                progress: bool = False, into: list | None = None,
+                loop=None) -> list[CompareRun]:
     """Run each controller on each scenario and plant (same nominal knowledge for all).
 
-    ``plants`` None: every registered plant. ``scenarios`` None: each plant's own
-    (``reproduce`` scenarios); otherwise every plant must have them. ``controllers`` None:
-    :func:`default_controllers`, leaving out on each plant a preset it has no design for
-    (``tuned-nominal`` where the default was robust from the start); a controller named
-    explicitly must exist for every plant. ``into`` (optional) receives each run as soon as
-    it is complete, so a caller that is interrupted keeps the runs already done.
+    ``plants`` None: every registered plant (on the rig, those with one:
+    :func:`rig_plants`). ``scenarios`` None: each plant's own (``reproduce`` scenarios);
+    otherwise every plant must have them. ``controllers`` None: :func:`default_controllers`,
+    leaving out on each plant a preset it has no design for (``tuned-nominal`` where the
+    default was robust from the start), and on the rig adding the plant's rig design
+    (``hardware``); a controller named explicitly must exist for every plant. ``loop``: None
+    or an ideal loop, or a :class:`~underact.loops.RigLoop`, whose nominal unit every run is
+    on (``run_scenario``; ``u_max`` must then be None: the amplifier is the limit). ``into``
+    (optional) receives each run as soon as it is complete, so a caller that is interrupted
+    keeps the runs already done.
     """
-    plants = default_plants() if plants is None else plants
+    rig = check_loop(loop, u_max)
+    plants = (rig_plants() if rig else default_plants()) if plants is None else plants
     entries = [plant_entry(p) for p in plants]
     for e in entries:
+        if rig:
+            loop.check_entry(e)
         for s in scenarios or ():
             e.scenario(s)  # fail early on a bad name
     runs = [] if into is None else into
     for e in entries:
         nominal = e.params()
-        names = available_controllers(e.name) if controllers is None else list(controllers)
+        names = (compare_controllers(e.name, "rig" if rig else "ideal") if controllers is None
+                 else list(controllers))
         for sc in scenarios or e.reproduce_scenarios:
             for name in names:
                 ctrl = make_controller(name, e.name, nominal, u_max=u_max)
                 res = run_scenario(sc, plant=e.name, controller=ctrl, dt=dt, t_final=t_final,
-                                   progress=progress)
+                                   progress=progress, loop=loop)
                 runs.append(CompareRun(e.name, sc, res.config["controller_name"], res, u_max,
-                                       lemma1_bound(res, ctrl)))
+                                       lemma1_bound(res, ctrl), "rig" if rig else "ideal"))
     return runs
 
 

@@ -14,8 +14,10 @@ the run settled within the horizon (every position inside its band, held for the
 observer's hold, 1 s by default), and a run stops early once settled or diverged
 (``early_exit``; without it a settled run goes on to the horizon and its residuals are
 measured). In the rig loop every run also draws the rig's spread (from the second child of
-its stream: the same unit for every controller and level), runs to the horizon, and
-succeeds when it is balanced (:class:`underact.observers.rig.Balanced`). Every row says
+its stream: the same unit for every controller and level), and succeeds when it is
+balanced (:class:`underact.observers.rig.Balanced`); with ``early_exit`` a run whose
+pendulum stays within a fifth of the balance tolerance for 2 s stops there, balanced, else
+it runs to the horizon. Every row says
 its ``loop``, its ``success`` and its ``outcome``.
 
 Storage: ``DIR/runs/`` holds one Parquet file per (level, controller, chunk), each row one
@@ -274,7 +276,8 @@ def compute_chunk(spec_json: str, li: int, ci: int, k: int):
     factors = level_factors[li][ids]
     loop = loop_from_dict(spec.loop)
     lr = loop.runs(entry, nominal, [dict(zip(fields, f.tolist(), strict=True)) for f in factors],
-                   ids, seed=spec.seed, n_total=spec.runs, scenario=sc, t_final=tf, dt=spec.dt)
+                   ids, seed=spec.seed, n_total=spec.runs, scenario=sc, t_final=tf, dt=spec.dt,
+                   early_exit=spec.early_exit)
     x0s, rel = draw_extras(spec, ids, sc.x0)
     amps = (np.full(ids.size, sc.disturbance_amplitude(nominal)) if rel is None
             else rel * float(nominal.disturbance_scale))
@@ -537,7 +540,7 @@ def summarize(df, order=None) -> list[dict]:
         g = groups[(level, name)]
         crit = "success" if "success" in g else "settled"  # a study from before loops
         o = ScenarioOutcome(scenario=str(g["scenario"].iloc[0]) if "scenario" in g else "",
-                            settled=g[crit].to_numpy(bool),
+                            success=g[crit].to_numpy(bool),
                             diverged=g["diverged"].to_numpy(bool),
                             settling_time_s=g["settling_time_s"].to_numpy(float),
                             peak_abs_u=g["peak_abs_u"].to_numpy(float))
@@ -559,7 +562,7 @@ def summarize(df, order=None) -> list[dict]:
                 if "track_limit_hit" in g else 0
         out.append({"level": float(level), "controller": name, "runs": o.n, "loop": loop,
                     "success": "balanced" if loop == "rig" else "settled",
-                    "succeeded": o.n_settled, "settled": int(g["settled"].sum()),
+                    "succeeded": o.n_success, "settled": int(g["settled"].sum()),
                     "diverged": o.n_diverged, "neither": o.n_neither, **extra,
                     "success_rate": o.success_rate, "wilson_low": lo, "wilson_high": hi,
                     "settling_time_s": {"p10": measured(o.settling_time_quantile(0.1)),

@@ -14,8 +14,11 @@ For each controller, on the same sampled plants (common random numbers):
 * how well "analog unstable" predicts "diverged" on the first scenario
   (:func:`underact.analysis.robustness.predicts_divergence`).
 
-Success means: the run settled (every position inside its band and held there; see
-``underact.observers.standard.Settling``) within the horizon. The plants are drawn with
+Success means, in the ideal loop: the run settled (every position inside its band and held
+there; see ``underact.observers.standard.Settling``) within the horizon. With ``loop`` a
+:class:`~underact.loops.RigLoop` every draw runs in the rig's loop (its spread drawn per run
+from the draw's own stream, like ``montecarlo --loop rig``), and success is ``balanced``;
+the linear analog stays the continuous loop's (exact state, no amplifier). The plants are drawn with
 :func:`underact.registry.random_plants` (each uncertain parameter times an independent
 factor uniform in ``[1 - spread, 1 + spread]``), the controller always built on the nominal
 plant. The scenario's own perturbation is not applied: the draws replace it.
@@ -31,7 +34,7 @@ import numpy as np
 from ..controllers.files import make_controller
 from ..disturbances.sine import SineDisturbance
 from ..errors import ConfigError
-from ..registry import plant_entry, random_plants
+from ..registry import plant_entry, plant_for
 from ..simulation.simulate import simulate
 from .robustness import a_ratio_range, linear_analog_report, predicts_divergence
 from .tune import wilson_interval
@@ -44,20 +47,22 @@ class ScenarioOutcome:
     """What one controller measured from one scenario's start on every draw."""
 
     scenario: str
-    settled: np.ndarray
+    success: np.ndarray  # settled (ideal loop) or balanced (rig), per draw
     diverged: np.ndarray
     settling_time_s: np.ndarray
     peak_abs_u: np.ndarray
+    success_name: str = "settled"
+    residual: np.ndarray | None = None  # the rig's balance residual of the pendulum (rad)
 
     @property
     def n(self) -> int:
         """Number of runs (draws)."""
-        return int(self.settled.size)
+        return int(self.success.size)
 
     @property
-    def n_settled(self) -> int:
-        """Number of runs that settled within the horizon."""
-        return int(np.count_nonzero(self.settled))
+    def n_success(self) -> int:
+        """Number of runs that succeeded (settled within the horizon, or balanced)."""
+        return int(np.count_nonzero(self.success))
 
     @property
     def n_diverged(self) -> int:
@@ -66,23 +71,24 @@ class ScenarioOutcome:
 
     @property
     def n_neither(self) -> int:
-        """Number of runs that neither diverged nor settled (a limit cycle or a slow tail)."""
-        return self.n - self.n_settled - self.n_diverged
+        """Number of runs that neither diverged nor succeeded (a limit cycle or a slow tail)."""
+        return self.n - self.n_success - self.n_diverged
 
     @property
     def success_rate(self) -> float:
-        """Fraction of the runs that settled."""
-        return self.n_settled / self.n
+        """Fraction of the runs that succeeded."""
+        return self.n_success / self.n
 
     @property
     def wilson(self) -> tuple[float, float]:
         """(low, high) of the Wilson 95 % interval of the success rate."""
-        return wilson_interval(self.n_settled, self.n)
+        return wilson_interval(self.n_success, self.n)
 
     @property
     def median_settling_time_s(self) -> float:
-        """Median settling time (s) of the runs that settled; NaN if none did."""
-        t = self.settling_time_s[self.settled]
+        """Median settling time (s) of the runs that succeeded; NaN if none did (and on the
+        rig, where the settling time is not measured)."""
+        t = self.settling_time_s[self.success]
         return float(np.median(t)) if t.size else math.nan
 
     @property
@@ -92,8 +98,8 @@ class ScenarioOutcome:
         return float(np.nanmax(v)) if v.size else math.nan
 
     def settling_time_quantile(self, q: float) -> float:
-        """The q-quantile of the settling time over the runs that settled (nan: none)."""
-        t = self.settling_time_s[self.settled]
+        """The q-quantile of the settling time over the runs that succeeded (nan: none)."""
+        t = self.settling_time_s[self.success]
         return float(np.quantile(t, q)) if t.size else math.nan
 
     def peak_abs_u_quantile(self, q: float) -> float:
@@ -108,7 +114,10 @@ class ScenarioOutcome:
         lo, hi = self.wilson
         med = self.median_settling_time_s
         peak = self.peak_abs_u_not_diverged
-        return {"scenario": self.scenario, "runs": self.n, "settled": self.n_settled,
+        res = (None if self.residual is None or not np.isfinite(self.residual).any()
+               else float(np.nanmedian(self.residual)))
+        return {"scenario": self.scenario, "runs": self.n, "success": self.success_name,
+                self.success_name: self.n_success, "median_residual_q_u": res,
                 "diverged": self.n_diverged, "neither": self.n_neither,
                 "success_rate": self.success_rate, "wilson_low": lo, "wilson_high": hi,
                 "median_settling_time_s": None if math.isnan(med) else med,
@@ -155,6 +164,7 @@ class RobustStudy:
     a_ratio_box: tuple
     studies: tuple
     extra: dict = field(default_factory=dict)
+    loop: dict = field(default_factory=lambda: {"name": "ideal"})
 
     def to_dict(self) -> dict:
         """JSON-ready summary of the study: the uncertainty set and each controller's."""
@@ -163,7 +173,10 @@ class RobustStudy:
                     "distribution": "uniform factor per uncertain parameter, independent"},
                 "scenarios": list(self.scenarios), "t_final": self.t_final, "dt": self.dt,
                 "a_ratio_box": list(self.a_ratio_box),
-                "success": "settled within the horizon (every position in its band, held)",
+                "loop": self.loop,
+                "success": ("balanced: |q_u| < the rig's tolerance over the last second"
+                            if self.loop.get("name") == "rig" else
+                            "settled within the horizon (every position in its band, held)"),
                 "controllers": [s.to_dict() for s in self.studies]}
 
     def rows(self) -> list[dict]:
@@ -177,9 +190,11 @@ class RobustStudy:
                 row |= {f"factor_{f}": float(r.factors[i, j]) for j, f in enumerate(r.fields)}
                 for o in s.outcomes:
                     row[f"{o.scenario}_outcome"] = ("diverged" if o.diverged[i] else
-                                                    "settled" if o.settled[i] else "neither")
+                                                    o.success_name if o.success[i] else "neither")
                     t = o.settling_time_s[i]
-                    row[f"{o.scenario}_settling_time_s"] = float(t) if o.settled[i] else math.nan
+                    row[f"{o.scenario}_settling_time_s"] = float(t) if o.success[i] else math.nan
+                    if o.residual is not None:
+                        row[f"{o.scenario}_balance_residual_q_u"] = float(o.residual[i])
                 out.append(row)
         return out
 
@@ -187,13 +202,17 @@ class RobustStudy:
         """A text table for a person: per controller its analog verdicts, worst vertex and
         breaking direction, and per scenario the outcomes; then how well "analog unstable"
         predicted "diverged" from the first scenario."""
+        rig = self.loop.get("name") == "rig"
+        where = ", in the rig loop with its spread" if rig else ""
         lines = [f"{self.plant}: {self.n_plants} plants, every uncertain parameter uniform in "
-                 f"+-{100 * self.spread:g} % (seed {self.seed}); a_true/a_nom over the box "
+                 f"+-{100 * self.spread:g} % (seed {self.seed}){where}; a_true/a_nom over the box "
                  f"{self.a_ratio_box[0]:.3f} .. {self.a_ratio_box[1]:.3f}"]
+        success = "balanced" if rig else "settled"
         head = ["controller", "a_factor (start)", "analog unstable", "worst vertex (1/s)",
                 "breaking direction"]
         for sc in self.scenarios:
-            head += [f"{sc}: settled (95 % CI)", "div", "neither", "median t_s (s)",
+            head += [f"{sc}: {success} (95 % CI)", "div", "neither",
+                     "median residual |q_u|" if rig else "median t_s (s)",
                      "peak |u| median / p95"]
         rows = []
         for s in self.studies:
@@ -210,10 +229,11 @@ class RobustStudy:
                    f"(cos with a: {r.gradient_alignment_with_a:+.2f})"]
             for o in s.outcomes:
                 lo, hi = o.wilson
-                med = o.median_settling_time_s
-                row += [f"{o.n_settled}/{o.n} ({100 * lo:.1f}-{100 * hi:.1f} %)",
+                med = (float(np.nanmedian(o.residual)) if rig and np.isfinite(o.residual).any()
+                       else math.nan if rig else o.median_settling_time_s)
+                row += [f"{o.n_success}/{o.n} ({100 * lo:.1f}-{100 * hi:.1f} %)",
                         str(o.n_diverged), str(o.n_neither),
-                        "-" if math.isnan(med) else f"{med:.3f}",
+                        "-" if math.isnan(med) else f"{med:.2g}" if rig else f"{med:.3f}",
                         "-" if o.n_diverged == o.n else
                         f"{o.peak_abs_u_quantile(0.5):.3g} / {o.peak_abs_u_quantile(0.95):.3g}"]
             rows.append(row)
@@ -226,7 +246,7 @@ class RobustStudy:
             p = s.prediction
             lines.append(f"{s.controller}: analog unstable -> diverged from {first}: "
                          f"{p.count('unstable', 'diverged')}/{p.n_diverged} diverged runs "
-                         f"predicted, {p.count('unstable', 'settled')} settled runs had an "
+                         f"predicted, {p.count('unstable', 'settled')} {success} runs had an "
                          f"unstable analog")
         lines.append("worst vertex: spectral abscissa of the linearised true loop at the "
                      "worst corner of the box (< 0: stable); breaking direction: the "
@@ -252,7 +272,7 @@ def _describe_controller(ctrl) -> dict:
 
 def robust_study(plant: str, controllers, scenarios, *, spread: float = 0.2,
                  n_plants: int = 300, seed: int = 1, t_final: float | None = None,
-                 dt: float = 1e-4, progress=None) -> RobustStudy:
+                 dt: float = 1e-4, progress=None, loop=None) -> RobustStudy:
     """The linear analog and the Monte Carlo outcome of each controller on the same draws.
 
     Parameters
@@ -268,7 +288,15 @@ def robust_study(plant: str, controllers, scenarios, *, spread: float = 0.2,
         The uncertainty set: ``n_plants`` draws at ``+-spread`` from ``seed``.
     t_final : float, optional
         Horizon (s); the longest scenario's by default.
+    loop : None, an ideal loop or a :class:`~underact.loops.RigLoop`
+        Where the runs are measured (the module docstring).
     """
+    from ..loops import IdealLoop
+    from ..observers.rig import balance_residual_column
+    from ..registry import random_factors
+
+    loop = IdealLoop() if loop is None else loop
+    rig = loop.name == "rig"
     if not controllers:
         raise ConfigError("controller: give at least one controller")
     if not scenarios:
@@ -280,7 +308,11 @@ def robust_study(plant: str, controllers, scenarios, *, spread: float = 0.2,
     nominal = entry.params()
     built = [make_controller(c, plant, nominal) for c in controllers]  # fail before running
     tf = float(t_final) if t_final is not None else max(s.t_final for s in scs)
-    draws = random_plants(nominal, n_plants, spread=spread, seed=seed)
+    fields = plant_for(nominal).uncertain_fields
+    factors = random_factors(tuple(fields), n_plants, spread=spread, seed=seed)
+    draws = [nominal.perturbed(**f) for f in factors]  # as random_plants
+    if rig:
+        loop.check_entry(entry)
     studies = []
     for name, ctrl in zip(controllers, built, strict=True):
         if progress:
@@ -292,20 +324,28 @@ def robust_study(plant: str, controllers, scenarios, *, spread: float = 0.2,
                 progress(f"{name}: {n_plants} runs from {sc.name}")
             x0 = np.tile(np.asarray(sc.x0, float), (n_plants, 1))
             dist = SineDisturbance(sc.disturbance_amplitude(nominal), sc.omega)
-            t = simulate(draws, ctrl, x0, t_final=tf, dt=dt, stop_on_settle=True,
-                         disturbance=[dist] * n_plants, seeds=seed)
+            lr = loop.runs(entry, nominal, factors, range(n_plants), seed=seed,
+                           n_total=n_plants, scenario=sc, t_final=tf, dt=dt)
+            t = simulate(lr.plants, ctrl, x0, t_final=tf, dt=dt, stop_on_settle=not rig,
+                         disturbance=[dist] * n_plants, seeds=seed, sensor=lr.sensors,
+                         elements=lr.elements, observers=lr.observers)
             dv = np.asarray(t["diverged"], bool)
+            col = balance_residual_column(list(t.to_pandas().columns)) if rig else None
             outcomes.append(ScenarioOutcome(
-                scenario=sc.name, settled=np.asarray(t["settled"], bool) & ~dv, diverged=dv,
-                settling_time_s=np.asarray(t["settling_time_s"], float),
-                peak_abs_u=np.asarray(t["peak_abs_u"], float)))
-        table0 = {"diverged": outcomes[0].diverged, "settled": outcomes[0].settled}
+                scenario=sc.name, success=np.asarray(t[loop.success], bool) & ~dv,
+                diverged=dv, success_name=loop.success,
+                settling_time_s=(np.full(n_plants, math.nan) if rig
+                                 else np.asarray(t["settling_time_s"], float)),
+                peak_abs_u=np.asarray(t["peak_abs_u"], float),
+                residual=np.asarray(t[col], float) if col else None))
+        table0 = {"diverged": outcomes[0].diverged, "settled": outcomes[0].success}
         studies.append(ControllerStudy(controller=name, description=_describe_controller(ctrl),
                                        report=report, outcomes=tuple(outcomes),
                                        prediction=predicts_divergence(report, table0)))
     return RobustStudy(plant=plant, spread=float(spread), n_plants=n_plants, seed=seed,
                        scenarios=tuple(s.name for s in scs), t_final=tf, dt=dt,
-                       a_ratio_box=a_ratio_range(nominal, spread), studies=tuple(studies))
+                       a_ratio_box=a_ratio_range(nominal, spread), studies=tuple(studies),
+                       loop=loop.to_dict())
 
 
 def plot_study(study: RobustStudy, path) -> None:
@@ -318,11 +358,12 @@ def plot_study(study: RobustStudy, path) -> None:
 
     k = len(study.studies)
     fig, axes = plt.subplots(1, k, figsize=(3.6 * k + 0.6, 3.8), sharey=True, squeeze=False)
-    colors = {"settled": "tab:green", "neither": "tab:orange", "diverged": "tab:red"}
+    success = "balanced" if study.loop.get("name") == "rig" else "settled"
+    colors = {success: "tab:green", "neither": "tab:orange", "diverged": "tab:red"}
     sc = study.scenarios[0]
     for ax, s in zip(axes[0], study.studies, strict=True):
         r, o = s.report, s.outcomes[0]
-        kind = np.where(o.diverged, "diverged", np.where(o.settled, "settled", "neither"))
+        kind = np.where(o.diverged, "diverged", np.where(o.success, success, "neither"))
         for lab, col in colors.items():
             m = kind == lab
             if np.any(m):

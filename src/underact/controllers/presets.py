@@ -15,13 +15,23 @@ from ..registry import ControllerEntry, PlantEntry, register_controller
 from .design import gains_from_poles
 from .finite_time import FiniteTimeController, FiniteTimeDesign
 
-__all__ = ["PAPER_BETA", "PAPER_GAMMA", "preset_design", "CONTROLLER_PRESETS", "default_controller"]
+__all__ = ["PAPER_BETA", "PAPER_GAMMA", "HARDWARE_TAU", "preset_design", "CONTROLLER_PRESETS",
+           "default_controller"]
 
 # Section 4 of the paper: kappa = 10, beta = (13, 12, 11, 20), Gamma = 500 I.
 PAPER_BETA = (13.0, 12.0, 11.0, 20.0)
 PAPER_GAMMA = 500.0
 
 CONTROLLER_PRESETS = ("tuned", "paper", "backstepping", "tuned-nominal", "hardware")
+
+# The `hardware` design's degree of homogeneity: milder than the paper's -2/(4n+1) = -0.118
+# for n = 4 (exponents q = 1, 0.95, 0.9, 0.85, 0.8 instead of 1 ... 0.53), still finite-time.
+# The paper's fractional powers turn one encoder count into a limit cycle of about one count.
+# Chosen on the rig's draws of seed 0 (montecarlo --loop rig, +-20 % plus the rig spread):
+# QUBE near-upright median residual 0.0039 -> 0.00053 rad (100 draws), tilted 191 -> 194 of
+# 200; cart-pole 189 -> 200 of 200; ROTPEN 200 of 200 both; QUBE swing-up 100 of 100
+# (tau -0.02 ... -0.08 measured alike; docs/hardware.md)
+HARDWARE_TAU = -0.05
 
 
 def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
@@ -46,7 +56,8 @@ def preset_design(name: str, entry: PlantEntry) -> FiniteTimeDesign:
             raise NotAvailableError(f"controller: plant {entry.name!r} has no 'hardware' design")
         return FiniteTimeDesign(name="hardware", beta=tuple(gains_from_poles(entry.hardware_poles)),
                                 gamma=entry.tuned_gamma, rbf=rbf, chain_scaling=True,
-                                a_factor=entry.tuned_a_factor, a_estimator=50.0)
+                                a_factor=entry.tuned_a_factor, a_estimator=50.0,
+                                tau=HARDWARE_TAU)
     if name == "tuned-nominal":
         if entry.nominal_tuned_poles is None:
             raise NotAvailableError(f"controller: plant {entry.name!r} has no 'tuned-nominal' design "

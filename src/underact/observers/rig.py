@@ -28,14 +28,52 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
-from .standard import ObserverBase, Residual
+from .standard import ObserverBase, Residual, _position
 
-__all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW",
+__all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW", "EXIT_BAND", "EXIT_HOLD",
            "balance_residual_column"]
 
 NAN = math.nan
 BALANCE_TOL = 0.05  # rad, about 3 degrees
 BALANCE_WINDOW = 1.0  # s
+EXIT_BAND = 0.01  # rad: the rig's early exit, a fifth of the tolerance
+EXIT_HOLD = 2.0  # s
+
+
+@hook
+def _bal_start(acc, p, t, X, u, u_cmd, flag):
+    n = int(p[1])
+    for j in range(n):
+        acc[j] = 0.0
+        acc[n + 2 + j] = 0.0
+    acc[n] = 0.0  # the last time the pendulum was outside the exit band: the start
+    acc[n + 1] = 0.0  # 1 once the run exits early, balanced
+
+
+@hook
+def _bal_update(acc, p, t, dt, X, u, u_cmd, flag):
+    n = int(p[1])
+    band = p[2 + 2 * n]
+    if t >= p[0]:  # p[0]: start of the last window
+        for j in range(n):
+            v = abs(_position(X, p, 2, n, j))
+            if v > acc[j]:
+                acc[j] = v
+    if band > 0.0:
+        if abs(_position(X, p, 2, n, n - 1)) >= band:  # outside the exit band: start again
+            acc[n] = t
+            for j in range(n):
+                acc[n + 2 + j] = 0.0
+        else:
+            if t - acc[n] > p[3 + 2 * n] - p[4 + 2 * n] + 0.5 * dt:  # the hold's last window
+                for j in range(n):
+                    v = abs(_position(X, p, 2, n, j))
+                    if v > acc[n + 2 + j]:
+                        acc[n + 2 + j] = v
+            if t - acc[n] >= p[3 + 2 * n] - 0.5 * dt:
+                acc[n + 1] = 1.0  # held inside the band for the exit's hold: balanced
+                return True
+    return False
 
 
 @register_kind
@@ -43,24 +81,51 @@ BALANCE_WINDOW = 1.0  # s
 class Balanced(Residual):
     """Held within ``tol`` of upright over the last ``window`` seconds (the last position
     coordinate is the unactuated one: the pendulum of every built-in plant). Its
-    accumulators are the residual's (max |q| per position over the window)."""
+    accumulators are the residual's (max |q| per position over the window), then the exit's.
+
+    The rig's early exit (``exit_band`` > 0, a deviation from judging the last window, off by
+    default): a run whose pendulum stays within ``exit_band`` (< ``tol``) of upright for
+    ``exit_hold`` seconds stops there, balanced, and its residuals are the max |q| over the
+    last ``window`` seconds of that hold (as over the last window of a whole run).
+    ``underact montecarlo --loop rig`` uses it unless ``--no-early-exit``; on the studies of
+    docs/hardware.md it changed no run's outcome (measured there)."""
 
     window: float = BALANCE_WINDOW  # s
     tol: float = BALANCE_TOL  # rad
+    exit_band: float = 0.0  # rad; 0 = no early exit
+    exit_hold: float = 2.0  # s
+    hooks = Hooks({"start": _bal_start, "update": _bal_update})
     kind = "balanced"
 
     def __post_init__(self) -> None:
         check_real("", "balance_tol", self.tol, lo=0.0, lo_open=True)
         check_real("", "balance_window", self.window, lo=0.0, lo_open=True)
+        check_real("", "balance_exit_band", self.exit_band, lo=0.0, hi=self.tol)
+        check_real("", "balance_exit_hold", self.exit_hold, lo=self.window)
+
+    def packed(self, ctx) -> np.ndarray:
+        """The residual's layout, then [exit band (rad), exit hold (s), window (s)]."""
+        return np.concatenate([super().packed(ctx),
+                               [self.exit_band, self.exit_hold, self.window]])
+
+    def initial(self, ctx) -> np.ndarray:
+        """The window's max |q| per position, the last time outside the exit band, the exit
+        flag, and the max |q| per position over the hold's last window."""
+        return np.zeros(2 * len(ctx.position_indices) + 2)
 
     def columns(self, acc, run) -> dict:
-        """``balanced`` and ``balance_residual_<state>`` (see the module docstring)."""
+        """``balanced`` and ``balance_residual_<state>`` (see the module docstring), and
+        ``balance_exit_s`` (the early exit's time; NaN: none)."""
         names = [run.state_names[i] for i in run.position_indices]
-        whole = (not run.diverged) and (not run.stopped_early) \
-            and run.t_reached >= run.t_end - 0.5 * run.dt
-        out = {f"balance_residual_{n}": float(a) if whole else NAN
-               for n, a in zip(names, acc, strict=True)}
-        out["balanced"] = bool(whole and acc[len(names) - 1] < self.tol)
+        n = len(names)
+        exited = bool(acc[n + 1] != 0.0) and not run.diverged
+        whole = exited or ((not run.diverged) and (not run.stopped_early)
+                           and run.t_reached >= run.t_end - 0.5 * run.dt)
+        res = acc[n + 2:] if exited else acc[:n]
+        out = {f"balance_residual_{m}": float(a) if whole else NAN
+               for m, a in zip(names, res, strict=True)}
+        out["balanced"] = bool(whole and res[n - 1] < self.tol)
+        out["balance_exit_s"] = float(run.t_reached) if exited else NAN
         return out
 
 
