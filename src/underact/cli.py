@@ -416,7 +416,7 @@ def cmd_compare(args) -> int:
         for s in scenarios or ():
             plant_entry(p).scenario(s)  # fail before creating anything
     extra = list(args.controller or [])
-    names = {p: compare_controllers(p, loop.name) + extra for p in plants}
+    names = {p: list(dict.fromkeys(compare_controllers(p, loop.name) + extra)) for p in plants}
     for p in plants:
         _check_controllers(names[p], p, u_max=args.u_max)
     Path(args.out).mkdir(parents=True, exist_ok=True)  # fail before the runs, not after

@@ -179,11 +179,13 @@ def write_compare(out: Path, runs: list[CompareRun]) -> list[Path]:
                                                  indent=2))
     paths = [out / "compare.csv", out / "compare.json"]
     groups = list(dict.fromkeys((r.plant, r.scenario) for r in runs))
+    # every figure says its loop: the rig's runs are on its nominal unit
+    where = ", rig loop (nominal unit)" if any(r.loop == "rig" for r in runs) else ""
     import matplotlib.pyplot as plt
 
     for plant, sc in groups:
         group = {r.controller: r.result for r in runs if (r.plant, r.scenario) == (plant, sc)}
-        fig = figure_overlay(group, f"{sc} on {plant}")
+        fig = figure_overlay(group, f"{sc} on {plant}{where}")
         p = out / f"overlay_{plant}_{sc}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -192,7 +194,7 @@ def write_compare(out: Path, runs: list[CompareRun]) -> list[Path]:
     for plant in dict.fromkeys(r.plant for r in runs):
         scs = [r.scenario for r in runs if r.plant == plant]
         sc = "near-upright" if "near-upright" in scs else scs[0]
-        panels[f"{sc} on {plant}"] = {r.controller: r.result for r in runs
+        panels[f"{sc} on {plant}{where}"] = {r.controller: r.result for r in runs
                                       if r.plant == plant and r.scenario == sc}
     fig = figure_decay(panels)
     p = out / "decay.png"
