@@ -266,6 +266,7 @@ def test_a_rig_roa_map_puts_each_start_through_the_rigs_nominal_unit():
 
 
 @pytest.mark.slow  # rig kernels of their own (in .ci/run)
+@pytest.mark.engine_path  # the automatic path, which UNDERACT_LANES forces
 def test_compare_and_analyze_run_in_the_loop_they_are_given():
     """``compare --loop rig`` runs the nominal unit with the rig's design first and judges it
     ``balanced``; ``analyze --loop rig`` measures the same draws in the rig's loop: from

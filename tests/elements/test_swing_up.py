@@ -183,6 +183,7 @@ def test_a_pendulum_at_the_second_upright_is_balanced_there(lanes):
 
 
 @pytest.mark.slow  # a rig kernel and a MuJoCo run (in .ci/run)
+@pytest.mark.engine_path  # one run: the scalar path
 def test_the_rig_and_mujoco_balance_at_the_second_upright():
     """The same start on the QUBE's realistic loop (encoders, filters, hold, motor): the
     measured angle is wrapped for the controller too; ``balanced`` on our plant, and the
