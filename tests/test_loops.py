@@ -330,3 +330,15 @@ def test_the_rig_early_exit_against_the_trajectory():
     for exit_ in (True, False):
         tr, trow = out["tuned", exit_]
         assert not trow["balanced"] and tr.t[-1] == pytest.approx(6.0)
+
+
+def test_the_early_exit_options_are_checked():
+    """The exit band lies within the tolerance, and an exit's hold covers the residual's
+    window (only where the exit is on)."""
+    Balanced(window=3.0)  # no exit: the hold is not used
+    with pytest.raises(ConfigError, match="balance_exit_band.*<= 0.05"):
+        Balanced(exit_band=0.2)
+    with pytest.raises(ConfigError, match="balance_exit_hold.*>= 3"):
+        Balanced(window=3.0, exit_band=0.01)
+    assert RigLoop().observers(plant_entry(QUBE), early_exit=True)[-1].exit_band == 0.01
+    assert RigLoop().observers(plant_entry(QUBE))[-1].exit_band == 0.0

@@ -101,7 +101,8 @@ class Balanced(Residual):
         check_real("", "balance_tol", self.tol, lo=0.0, lo_open=True)
         check_real("", "balance_window", self.window, lo=0.0, lo_open=True)
         check_real("", "balance_exit_band", self.exit_band, lo=0.0, hi=self.tol)
-        check_real("", "balance_exit_hold", self.exit_hold, lo=self.window)
+        if self.exit_band > 0.0:  # the exit's residual is over the hold's last window
+            check_real("", "balance_exit_hold", self.exit_hold, lo=self.window)
 
     def packed(self, ctx) -> np.ndarray:
         """The residual's layout, then [exit band (rad), exit hold (s), window (s)]."""
