@@ -591,9 +591,10 @@ def cmd_montecarlo(args) -> int:
             for s in summary]
     print(f"{loop.describe()}")
     if rig and spec.early_exit:
-        from .observers.rig import EXIT_BAND, EXIT_HOLD
+        from .observers.rig import EXIT_HOLD
 
-        print(f"early exit: a run whose |q_u| stays below {EXIT_BAND:g} rad for {EXIT_HOLD:g} s "
+        print(f"early exit: a run whose |q_u| stays below {loop.exit_band:g} rad for "
+              f"{EXIT_HOLD:g} s "
               f"stops there, balanced; its residual and clipped time are measured up to "
               f"the exit (--no-early-exit: to the horizon)")
     print(_align(["uncertainty", "controller", f"{crit} (95 % CI)", "diverged",

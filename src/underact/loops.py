@@ -201,9 +201,22 @@ class RigLoop(_LoopBase):
                 raise ConfigError(f"{name}: give two finite values >= 0, got {v!r}")
             object.__setattr__(self, name, tuple(float(a) for a in v))
 
+    @staticmethod
+    def has_rig(entry) -> bool:
+        """Whether the plant entry has what a rig needs: a motor and encoders."""
+        return entry.motor is not None and entry.encoder_resolution is not None
+
+    @property
+    def exit_band(self) -> float:
+        """The early exit's band (rad): EXIT_BAND, a fifth of the tolerance, scaled with
+        ``balance_tol``."""
+        from .observers.rig import BALANCE_TOL, EXIT_BAND
+
+        return EXIT_BAND * self.balance_tol / BALANCE_TOL
+
     def check_entry(self, entry) -> None:
         """A ConfigError where the plant entry lacks what a rig needs (motor, encoders)."""
-        if entry.motor is None or entry.encoder_resolution is None:
+        if not self.has_rig(entry):
             raise ConfigError(f"--loop rig: plant {entry.name!r} names no motor or encoders "
                               f"in its registry entry; run it in --loop ideal")
 
@@ -254,12 +267,12 @@ class RigLoop(_LoopBase):
         ``balanced`` is judged over the run's last second; with ``early_exit`` a run whose
         pendulum stays within EXIT_BAND (a fifth of the tolerance) for EXIT_HOLD seconds
         stops there, balanced (``Balanced``)."""
-        from .observers.rig import BALANCE_TOL, EXIT_BAND, EXIT_HOLD, Balanced, TrackLimit
+        from .observers.rig import EXIT_HOLD, Balanced, TrackLimit
         from .observers.standard import default_observers
 
-        band = EXIT_BAND * self.balance_tol / BALANCE_TOL if early_exit else 0.0
         obs = default_observers(stop_on_settle=False) + (
-            Balanced(tol=self.balance_tol, exit_band=band, exit_hold=EXIT_HOLD),)
+            Balanced(tol=self.balance_tol, exit_band=self.exit_band if early_exit else 0.0,
+                     exit_hold=EXIT_HOLD),)
         if entry.track_limit is not None:
             obs += (TrackLimit(float(entry.track_limit), index=0),)
         return obs

@@ -87,9 +87,9 @@ def available_controllers(plant: str) -> list[str]:
 
 def rig_plants() -> tuple[str, ...]:
     """The registered plants that have a rig (a motor and encoders in their entry)."""
-    return tuple(p for p in plant_names()
-                 if plant_entry(p).motor is not None
-                 and plant_entry(p).encoder_resolution is not None)
+    from ..loops import RigLoop
+
+    return tuple(p for p in plant_names() if RigLoop.has_rig(plant_entry(p)))
 
 
 def check_loop(loop, u_max) -> bool:
@@ -130,6 +130,7 @@ def run_compare(scenarios=None, plants=None, controllers=None, *,
     keeps the runs already done.
     """
     rig = check_loop(loop, u_max)
+    loop_name = loop.name if loop is not None else "ideal"
     plants = (rig_plants() if rig else default_plants()) if plants is None else plants
     entries = [plant_entry(p) for p in plants]
     for e in entries:
@@ -140,7 +141,7 @@ def run_compare(scenarios=None, plants=None, controllers=None, *,
     runs = [] if into is None else into
     for e in entries:
         nominal = e.params()
-        names = (compare_controllers(e.name, "rig" if rig else "ideal") if controllers is None
+        names = (compare_controllers(e.name, loop_name) if controllers is None
                  else list(controllers))
         for sc in scenarios or e.reproduce_scenarios:
             for name in names:
@@ -148,7 +149,7 @@ def run_compare(scenarios=None, plants=None, controllers=None, *,
                 res = run_scenario(sc, plant=e.name, controller=ctrl, dt=dt, t_final=t_final,
                                    progress=progress, loop=loop)
                 runs.append(CompareRun(e.name, sc, res.config["controller_name"], res, u_max,
-                                       lemma1_bound(res, ctrl), "rig" if rig else "ideal"))
+                                       lemma1_bound(res, ctrl), loop_name))
     return runs
 
 

@@ -102,6 +102,14 @@ class ScenarioOutcome:
         t = self.settling_time_s[self.success]
         return float(np.quantile(t, q)) if t.size else math.nan
 
+    @property
+    def median_residual(self) -> float:
+        """Median of the rig's balance residual of the pendulum over the runs that have one
+        (rad); NaN where it is not measured (the ideal loop)."""
+        if self.residual is None or not np.isfinite(self.residual).any():
+            return math.nan
+        return float(np.nanmedian(self.residual))
+
     def peak_abs_u_quantile(self, q: float) -> float:
         """The q-quantile of peak |u| over the runs that did not diverge."""
         v = self.peak_abs_u[~self.diverged]
@@ -114,8 +122,7 @@ class ScenarioOutcome:
         lo, hi = self.wilson
         med = self.median_settling_time_s
         peak = self.peak_abs_u_not_diverged
-        res = (None if self.residual is None or not np.isfinite(self.residual).any()
-               else float(np.nanmedian(self.residual)))
+        res = None if math.isnan(self.median_residual) else self.median_residual
         return {"scenario": self.scenario, "runs": self.n, "success": self.success_name,
                 self.success_name: self.n_success, "median_residual_q_u": res,
                 "diverged": self.n_diverged, "neither": self.n_neither,
@@ -166,6 +173,11 @@ class RobustStudy:
     extra: dict = field(default_factory=dict)
     loop: dict = field(default_factory=lambda: {"name": "ideal"})
 
+    @property
+    def success_name(self) -> str:
+        """The loop's success: ``balanced`` on the rig, ``settled`` in the ideal loop."""
+        return "balanced" if self.loop.get("name") == "rig" else "settled"
+
     def to_dict(self) -> dict:
         """JSON-ready summary of the study: the uncertainty set and each controller's."""
         return {"plant": self.plant, "uncertainty": {
@@ -175,7 +187,7 @@ class RobustStudy:
                 "a_ratio_box": list(self.a_ratio_box),
                 "loop": self.loop,
                 "success": ("balanced: |q_u| < the rig's tolerance over the last second"
-                            if self.loop.get("name") == "rig" else
+                            if self.success_name == "balanced" else
                             "settled within the horizon (every position in its band, held)"),
                 "controllers": [s.to_dict() for s in self.studies]}
 
@@ -202,12 +214,12 @@ class RobustStudy:
         """A text table for a person: per controller its analog verdicts, worst vertex and
         breaking direction, and per scenario the outcomes; then how well "analog unstable"
         predicted "diverged" from the first scenario."""
-        rig = self.loop.get("name") == "rig"
+        success = self.success_name
+        rig = success == "balanced"
         where = ", in the rig loop with its spread" if rig else ""
         lines = [f"{self.plant}: {self.n_plants} plants, every uncertain parameter uniform in "
                  f"+-{100 * self.spread:g} % (seed {self.seed}){where}; a_true/a_nom over the box "
                  f"{self.a_ratio_box[0]:.3f} .. {self.a_ratio_box[1]:.3f}"]
-        success = "balanced" if rig else "settled"
         head = ["controller", "a_factor (start)", "analog unstable", "worst vertex (1/s)",
                 "breaking direction"]
         for sc in self.scenarios:
@@ -229,8 +241,7 @@ class RobustStudy:
                    f"(cos with a: {r.gradient_alignment_with_a:+.2f})"]
             for o in s.outcomes:
                 lo, hi = o.wilson
-                med = (float(np.nanmedian(o.residual)) if rig and np.isfinite(o.residual).any()
-                       else math.nan if rig else o.median_settling_time_s)
+                med = o.median_residual if rig else o.median_settling_time_s
                 row += [f"{o.n_success}/{o.n} ({100 * lo:.1f}-{100 * hi:.1f} %)",
                         str(o.n_diverged), str(o.n_neither),
                         "-" if math.isnan(med) else f"{med:.2g}" if rig else f"{med:.3f}",
@@ -358,7 +369,7 @@ def plot_study(study: RobustStudy, path) -> None:
 
     k = len(study.studies)
     fig, axes = plt.subplots(1, k, figsize=(3.6 * k + 0.6, 3.8), sharey=True, squeeze=False)
-    success = "balanced" if study.loop.get("name") == "rig" else "settled"
+    success = study.success_name
     colors = {success: "tab:green", "neither": "tab:orange", "diverged": "tab:red"}
     sc = study.scenarios[0]
     for ax, s in zip(axes[0], study.studies, strict=True):

@@ -122,7 +122,7 @@ class SwingUpCatch:
     hooks = Hooks({"sample": _sample, "apply": _apply})
     kind = "swing-up-catch"
     n_continuous = 0
-    n_discrete = 3 + _N_LOG + 2
+    n_discrete = _D_QD + 1
     gates_controller = True
     wraps_angle = 2  # the controller and the observers see q_u (index 2) wrapped
 

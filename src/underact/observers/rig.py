@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..parts import Hooks, check_real, hook
 from ..registry import register_kind
-from .standard import ObserverBase, Residual, _position
+from .standard import ObserverBase, Residual, _position, _resid_start, _resid_update
 
 __all__ = ["Balanced", "TrackLimit", "BALANCE_TOL", "BALANCE_WINDOW", "EXIT_BAND", "EXIT_HOLD",
            "balance_residual_column"]
@@ -43,8 +43,8 @@ EXIT_HOLD = 2.0  # s
 @hook
 def _bal_start(acc, p, t, X, u, u_cmd, flag):
     n = int(p[1])
+    _resid_start(acc, p, t, X, u, u_cmd, flag)  # acc[:n], p[:2 + 2n]: the residual's layout
     for j in range(n):
-        acc[j] = 0.0
         acc[n + 2 + j] = 0.0
     acc[n] = 0.0  # the last time the pendulum was outside the exit band: the start
     acc[n + 1] = 0.0  # 1 once the run exits early, balanced
@@ -54,11 +54,7 @@ def _bal_start(acc, p, t, X, u, u_cmd, flag):
 def _bal_update(acc, p, t, dt, X, u, u_cmd, flag):
     n = int(p[1])
     band = p[2 + 2 * n]
-    if t >= p[0]:  # p[0]: start of the last window
-        for j in range(n):
-            v = abs(_position(X, p, 2, n, j))
-            if v > acc[j]:
-                acc[j] = v
+    _resid_update(acc, p, t, dt, X, u, u_cmd, flag)  # the last window's max |q|
     if band > 0.0:
         if abs(_position(X, p, 2, n, n - 1)) >= band:  # outside the exit band: start again
             acc[n] = t

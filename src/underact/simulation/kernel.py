@@ -66,7 +66,7 @@ class KernelSpec:
     sensors: tuple = ()  # at most one: Hooks with "measure" (the controller sees its output)
     gate: int = -1  # index of the element whose d[0] switches the controller on (-1: none)
     # state index of an angle that the gated controller, and the domain checks, see wrapped
-    # to [-pi, pi): every upright 2 pi k is the same equilibrium (-1: none)
+    # to [-pi, pi] (parts.wrap_pi): every upright 2 pi k is the same equilibrium (-1: none)
     wrap: int = -1
 
     def hook_functions(self) -> dict:
@@ -328,31 +328,24 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                 "    else:",
             ]
             ind = "        "
-        if spec.wrap >= 0:  # the controller sees the angle wrapped (copies into yv)
-            if g < 0:
-                raise ValueError("a wrapped angle needs a gating element")
+        if spec.wrap >= 0 and g < 0:
+            raise ValueError("a wrapped angle needs a gating element")
+
+        def in_domain(src):
+            """The domain check of state ``src``; with a wrapped angle on its copy in yv."""
+            if spec.wrap < 0:
+                return [f"{ind}if not NF_IN_DOMAIN({src}, pnf):",
+                        f"{ind}    return 0.0, 0.0, 0.0, 1"]
             iw = int(spec.wrap)
+            return [f"{ind}for j in range(yv.shape[0]):",
+                    f"{ind}    yv[j] = {src}[j]",
+                    f"{ind}yv[{iw}] = WRAP_PI({src}[{iw}])",
+                    f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
+                    f"{ind}    return 0.0, 0.0, 0.0, 1"]
 
-            def wrapped(src):
-                return [f"{ind}for j in range(yv.shape[0]):",
-                        f"{ind}    yv[j] = {src}[j]",
-                        f"{ind}yv[{iw}] = WRAP_PI({src}[{iw}])"]
-
-            body += wrapped("x") + [f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
-                                    f"{ind}    return 0.0, 0.0, 0.0, 1"]
-            if spec.sensors:
-                body += wrapped("y") + [f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
-                                        f"{ind}    return 0.0, 0.0, 0.0, 1"]
-            y_ctrl = "yv"
-        else:
-            body += [
-                f"{ind}if not NF_IN_DOMAIN(x, pnf):",
-                f"{ind}    return 0.0, 0.0, 0.0, 1",
-            ]
-            if spec.sensors:
-                body += [f"{ind}if not NF_IN_DOMAIN(y, pnf):",
-                         f"{ind}    return 0.0, 0.0, 0.0, 1"]
-            y_ctrl = "y"
+        # the true state, then the measured one; yv ends as the controller's (wrapped) view
+        body += in_domain("x") + (in_domain("y") if spec.sensors else [])
+        y_ctrl = "yv" if spec.wrap >= 0 else "y"
         body += [
             f"{ind}NF_TO_NORMAL({y_ctrl}, pnf, z)",
             f"{ind}u_cmd = CTRL_LAW(t, {y_ctrl}, z, w, pc, dw, sc)",
