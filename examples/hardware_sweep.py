@@ -14,7 +14,14 @@ each sampled plant (reported, not ranked: the swing-up law is tuned on the nomin
 The best candidate balances the most plants near upright and balances the nominal plant
 after the swing-up; ties go to the smaller median pendulum residual near upright.
 
-    python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40]
+Beside the rig's columns, each candidate runs the same sampled plants in the ideal loop
+(the paper's model, exact state, unlimited torque) from `near-upright` and from the
+plant's 60 degree start (`paper-1` or `large-angle`), counted *settled* (every position
+within 1e-3 of zero for the last second): the ideal loop's criterion. These are reported,
+not ranked. A candidate that serves both loops would balance every plant on the rig and
+settle most from 60 degrees in the ideal loop; the table shows whether the family has one.
+
+    python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40] [--tau T]
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ import underact as ua
 from underact.analysis.hardware import realistic_loop
 from underact.controllers.design import gains_from_poles
 from underact.controllers.finite_time import FiniteTimeController
-from underact.controllers.presets import preset_design
+from underact.controllers.presets import HARDWARE_TAU, preset_design
 from underact.elements.swing_up import scenario_elements
 from underact.registry import draw_factors, plant_for
 
@@ -48,6 +55,8 @@ def main() -> None:
     ap.add_argument("--plant", default="qube-servo-2")
     ap.add_argument("--plants", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tau", type=float, default=HARDWARE_TAU,
+                    help="degree of homogeneity of every candidate (default: hardware's)")
     args = ap.parse_args()
     entry = ua.plant_entry(args.plant)
     nom = entry.params()
@@ -58,6 +67,9 @@ def main() -> None:
     plants = [loop.true_plant.perturbed(**dict(zip(fields, r.tolist(), strict=True)))
               for r in f]
     x0 = np.tile(np.asarray(entry.scenario("near-upright").x0, float), (args.plants, 1))
+    # the ideal loop: the controller's own model of the same draws, exact state
+    ideal = [nom.perturbed(**dict(zip(fields, r.tolist(), strict=True))) for r in f]
+    wide = next(entry.scenario(s) for s in ("paper-1", "large-angle") if s in entry.scenarios)
     # the swing-up start, where the plant has one: hanging at rest, the swing-up in charge
     swing = next((s for s in entry.scenarios.values() if s.swing_up), None)
     if swing is not None:
@@ -67,11 +79,14 @@ def main() -> None:
     best = None
     print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz"
           + (f", near-upright and {swing.name}" if swing is not None else ", near-upright"))
-    print("   p0     r   balanced  swing-up: nominal, of N   median |q_u| last 1 s  median |q_a|")
-    for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0), (2.0, 2.5, 3.0)):
+    print(f"tau = {args.tau:g}; ideal loop: settled of {args.plants} from near-upright and "
+          f"{wide.name}")
+    print("   p0     r   balanced  swing-up: nominal, of N   median |q_u| last 1 s  median |q_a|"
+          "   ideal: near-upright  60 deg")
+    for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0, 4.5), (2.0, 2.5, 3.0)):
         poles = tuple(-p0 * r**k for k in (3, 2, 1, 0))
         d = base.with_(beta=tuple(gains_from_poles(poles)), a_estimator=50.0,
-                       name="hardware")
+                       name="hardware", tau=args.tau)
         c = FiniteTimeController(d, nom, warn=False)
         t = ua.simulate(plants, c, x0, sensor=loop.sensor, elements=loop.elements,
                         t_final=10.0, save_every=20)
@@ -92,8 +107,13 @@ def main() -> None:
         med_a = float(np.median(ra)) if ra else float("nan")
         swing_col = (f"{'yes' if nominal_swing else 'no':>3s}  {ok_swing:5d}/{args.plants}"
                      if swing is not None else "   -        -")
+        settled = []
+        for sc in (entry.scenario("near-upright"), wide):
+            ti = ua.simulate(ideal, c, np.tile(np.asarray(sc.x0, float), (args.plants, 1)),
+                             t_final=sc.t_final, save_every=100)
+            settled.append(int(ti.to_pandas()["settled"].sum()))
         print(f"{p0:5.1f} {r:5.1f} {ok:5d}/{args.plants}  {swing_col:>14s}  {med_u:12.4f} "
-              f"{med_a:20.4f}")
+              f"{med_a:20.4f}   {settled[0]:12d}/{args.plants}  {settled[1]:3d}/{args.plants}")
         key = (ok, nominal_swing, -med_u if ru else -1.0)
         if best is None or key > best[0]:
             best = (key, p0, r)

@@ -630,7 +630,7 @@ def cmd_robustness(args) -> int:
     res = run_suite(args.plant, controllers, scenario=args.scenario, criteria=args.criteria,
                     n_levels=args.levels, repetitions=args.repetitions,
                     pulse_max=args.pulse_max, seed=args.seed, t_final=args.t_final,
-                    dt=args.dt, progress=bar, loop=loop)
+                    dt=args.dt, progress=bar, loop=loop, swing_up=args.swing_up)
     wall = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -654,7 +654,8 @@ def cmd_robustness(args) -> int:
     by = {(r["criterion"], r["controller"]): r for r in scores}
     rows = [[c, by[(c, controllers[0])]["success"], str(by[(c, controllers[0])]["runs"]),
              *(f"{100 * by[(c, n)]['score']:.1f} %" for n in controllers)] for c in crit]
-    print(loop.describe())
+    print(loop.describe() + ("; every controller under the swing-up and catch"
+                             if res.config["swing_up"] else "; the balancing law alone"))
     print(_align(["criterion", "success", "runs", *controllers], rows))
     print(f"success: {res.config['success']}")
     print(f"wrote {out}/scores.csv, levels.csv, runs.parquet, robustness.json, robustness.png, "
@@ -1117,9 +1118,9 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--level", type=float, default=None, help="which uncertainty level")
     rr.set_defaults(func=cmd_rerun)
 
-    rb = sub.add_parser("robustness", help="the robustness suite: each parameter alone, the "
-                        "initial angle and pulses on the pendulum at 21 levels; a score per "
-                        "criterion")
+    rb = sub.add_parser("robustness", help="the robustness suite: each parameter and each "
+                        "damping alone, the initial angle, pulses on the pendulum, noise, "
+                        "delay and the actuator, at 21 levels; a score per criterion")
     rb.add_argument("--plant", default="qube-servo-2", choices=plant_names())
     rb.add_argument("--controller", action="append", metavar="NAME",
                     help="controller name or .toml design, repeatable (default: the loop's "
@@ -1129,7 +1130,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "%(default)s; the suite runs on the nominal plant)")
     rb.add_argument("--criteria", nargs="+", default=None, metavar="NAME",
                     help="criterion groups (default: all: parameters, initial-angle, pulses, "
-                         "noise, delay, actuator)")
+                         "noise, delay, actuator, velocity-noise, torque-noise, "
+                         "torque-response, damping)")
     rb.add_argument("--levels", type=_number_arg("--levels", int, lambda v: v >= 2, ">= 2"),
                     default=21, help="levels per criterion (default: %(default)s)")
     rb.add_argument("--repetitions", type=_positive_int("--repetitions"), default=5,
@@ -1144,6 +1146,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="horizon of every run, s (default: %(default)g)")
     rb.add_argument("--out", default="results/robustness",
                     help="output folder (default: %(default)s)")
+    rb.add_argument("--swing-up", action=argparse.BooleanOptionalAction, default=None,
+                    help="run every controller under the plant's swing-up and catch, which "
+                         "takes the pendulum up again after a fall (default: on the rig where "
+                         "the plant has a swing-up, off in the ideal loop)")
     rb.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_loop_options(rb, spread=False)
     rb.set_defaults(func=cmd_robustness)

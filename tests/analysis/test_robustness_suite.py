@@ -170,7 +170,7 @@ def test_cli_writes_table_and_figures(tmp_path, capsys):
                  "--levels", "2", "--repetitions", "1", "--t-final", "5", "--quiet", "--out",
                  str(out)]) == 0
     text = capsys.readouterr().out
-    assert "overall" in text and "success: parameters, initial angle, pulses: settled" in text
+    assert "overall" in text and "success: parameters, damping, initial angle, pulses: settled" in text
     sc = pd.read_csv(out / "scores.csv")
     assert set(sc["criterion"]) == {"initial-angle", "pulses", "overall"}
     assert len(pd.read_parquet(out / "runs.parquet")) == 4
@@ -183,6 +183,7 @@ def test_cli_writes_table_and_figures(tmp_path, capsys):
     (["robustness", "--levels", "1"], "--levels"),
     (["robustness", "--t-final", "1.5"], "t-final"),
     (["robustness", "--scenario", "upside-down"], "upside-down"),
+    (["robustness", "--plant", "cart-pole", "--swing-up"], "swing-up: cart-pole"),
 ])
 def test_bad_input(tmp_path, capsys, argv, option):
     out = tmp_path / "rb"
@@ -192,6 +193,19 @@ def test_bad_input(tmp_path, capsys, argv, option):
         rc = exc.code
     assert rc == 2 and option in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_ideal_loop_runs_the_balancing_law_alone(small):
+    """No swing-up in the ideal loop unless asked; asking on a plant without one, or with
+    a value that is not a bool, is a ConfigError naming the option."""
+    assert small.config["swing_up"] is False
+    assert "balancing law alone" in small.config["base"]
+    assert not any(json.loads(c)["elements"] for c in
+                   small.runs[small.runs.criterion == "pulses"]["run_config"])
+    with pytest.raises(ConfigError, match="swing-up: cart-pole has no swing-up"):
+        rs.run_suite("cart-pole", ["lqr"], criteria=["pulses"], n_levels=2, swing_up=True)
+    with pytest.raises(ConfigError, match="swing-up: expected"):
+        rs.run_suite("qube-servo-2", ["lqr"], criteria=["pulses"], n_levels=2, swing_up=1)
 
 
 def test_sensor_and_actuator_criteria_degrade_with_their_level(small):
@@ -221,15 +235,19 @@ def test_the_suite_on_the_rig_moves_the_rigs_own_parts():
     from underact.loops import RigLoop
     from underact.registry import plant_entry
 
-    r = rs.run_suite("qube-servo-2", ["lqr"], criteria=["noise", "delay", "parameters"],
+    r = rs.run_suite("qube-servo-2", ["lqr"], criteria=["noise", "delay", "parameters",
+                                                       "damping"],
                      n_levels=2, repetitions=1, t_final=2.0, loop=RigLoop())
     df = r.runs
     assert df["success"].equals(df["balanced"].astype(bool))
     cfg = {c: [json.loads(x) for x in df[df.criterion == c]["run_config"]]
-           for c in ("noise", "delay", "param:I")}
+           for c in ("noise", "delay", "param:I", "damping:Dr")}
     assert [c["sensor"]["noise_std"] for c in cfg["noise"]] == [[0.0, 0.0], [0.01, 0.01]]
     assert [c["sensor"]["period"] for c in cfg["delay"]] == pytest.approx([0.002, 0.02])
-    holds = [c["elements"][0] for c in cfg["delay"]]
+    # the QUBE has a swing-up: on the rig every run has it by default, ahead of the hold
+    assert r.config["swing_up"] and all(c["elements"][0]["kind"] == "swing-up-catch"
+                                        for v in cfg.values() for c in v)
+    holds = [c["elements"][1] for c in cfg["delay"]]
     assert [h["kind"] for h in holds] == ["zero-order-hold"] * 2
     assert [h["delay"] for h in holds] == [1, 1]
     assert [h["period"] for h in holds] == pytest.approx([0.002, 0.02])
@@ -238,4 +256,52 @@ def test_the_suite_on_the_rig_moves_the_rigs_own_parts():
     assert [c["plant"]["I"] for c in cfg["param:I"]] == pytest.approx([0.75 * rigid.I,
                                                                        1.25 * rigid.I])
     assert all(c["plant"]["model"] == "rigid" for c in cfg["param:I"])
+    # the damping criterion moves the rig unit's arm damping, the pendulum's stays its own
+    assert [c["plant"]["Dr"] for c in cfg["damping:Dr"]] == pytest.approx([0.0, 3e-3])
+    assert all(c["plant"]["Dp"] == rigid.Dp and c["plant"]["model"] == "rigid"
+               for c in cfg["damping:Dr"])
     assert {s["success"] for s in r.scores() if s["criterion"] != "overall"} == {"balanced"}
+
+
+@pytest.mark.slow  # rig kernels, 15 s runs (in .ci/run)
+@pytest.mark.engine_path  # this machine's path
+def test_under_the_swing_up_a_knocked_over_pendulum_is_balanced_again():
+    """Pulses of 2.1 m g l on the QUBE's rig knock every balancing law over (above 1.35 m g l
+    none recovers under the amplifier's limit); under the swing-up and catch the same runs
+    end balanced, and the rows say which was run."""
+    from underact.loops import RigLoop
+
+    kw = dict(criteria=["pulses"], n_levels=2, repetitions=2, pulse_max=2.1, seed=3,
+              loop=RigLoop())
+    up = rs.run_suite("qube-servo-2", ["hardware"], **kw)
+    alone = rs.run_suite("qube-servo-2", ["hardware"], swing_up=False, **kw)
+    for r in (up, alone):
+        assert r.runs[r.runs.level == 0.0]["success"].all()
+    hit = [r.runs[r.runs.level > 0] for r in (up, alone)]
+    assert hit[0]["success"].all() and not hit[1]["success"].any()
+    assert (hit[0]["switches"] >= 2).all()  # lost and caught again
+    assert up.config["swing_up"] and not alone.config["swing_up"]
+    assert [json.loads(c)["disturbance"] for c in hit[0]["run_config"]] == [
+        json.loads(c)["disturbance"] for c in hit[1]["run_config"]]
+
+
+def test_the_damping_criteria_move_one_damping_from_zero_to_twice_the_sources():
+    """``damping:<field>``: each viscous damping the entry's damping option sets, alone, from
+    0 to twice the most a source gives (QUBE: Quanser's arm 1.5e-3 and gym_brt's pendulum
+    5e-5 N m s/rad; ROTPEN and the cart-pole's pole: 0.0024 within a factor 2; the IP02
+    cart: 5.4 N s/m), none for the inertia wheel, whose damping no source gives."""
+    assert rs.damping_ranges("qube-servo-2") == pytest.approx({"Dr": 3e-3, "Dp": 1e-4})
+    assert rs.damping_ranges("rotpen") == pytest.approx({"Dr": 4 * 0.0024, "Dp": 4 * 0.0024})
+    assert rs.damping_ranges("cart-pole") == pytest.approx({"B_eq": 10.8, "B_p": 4 * 0.0024})
+    assert rs.damping_ranges("inertia-wheel") == {}
+    r = rs.run_suite("qube-servo-2", ["lqr"], criteria=["damping"], n_levels=3,
+                     t_final=2.0)
+    df = r.runs
+    assert [c.name for c in r.criteria] == ["damping:Dr", "damping:Dp"]
+    nom = ua.plant_params("qube-servo-2")
+    tops = {"Dr": 3e-3, "Dp": 1e-4}
+    for f, other in (("Dr", "Dp"), ("Dp", "Dr")):
+        plants = [json.loads(c)["plant"] for c in df[df.criterion == f"damping:{f}"]["run_config"]]
+        assert [p[f] for p in plants] == pytest.approx([0.0, tops[f] / 2, tops[f]])
+        assert all(p[other] == 0.0 and p["m"] == nom.m and p["I"] == nom.I for p in plants)
+    assert (df["success"] == df["settled"].astype(bool)).all()

@@ -209,3 +209,49 @@ def test_the_rig_and_mujoco_balance_at_the_second_upright():
                         elements=(sw,) + loop.elements, observers=(Balanced(),),
                         save_every=100)
     assert m.metrics["balanced"] and abs(m.x[-1, 2] - 2 * math.pi) < 0.05
+
+
+def test_the_arm_brake_by_hand():
+    """An arm faster than arm_rate is braked (u = -sat(arm_brake q_a')) until it is slower
+    than arm_rest; a lost catch with the arm moving brakes first; no apex adaptation while
+    braking; without a brake the arm's speed changes nothing."""
+    sw = SwingUpCatch(J_p=1e-4, mgl=0.015, k_e=10.0, u_max=0.05, catch_in=0.3, catch_out=0.6,
+                      adapt=0.5, arm_rate=20.0, arm_rest=1.0, arm_brake=0.01)
+    p, d, c = sw.packed(dt=1e-4), sw.initial_discrete(), np.zeros(0)
+
+    def step(w, q=2.0, qd=1.0):
+        x = np.array([0.0, w, q, qd])
+        _sample(0, 0.0, 0.0, x, c, d, p)
+        return _apply(0.0, 0.0, x, c, d, p, c)[0]
+
+    x = np.array([0.0, 15.0, 2.0, 1.0])
+    pump = max(-0.05, min(0.05, 10.0 * sw.energy(x) * math.copysign(1, math.cos(2.0))))
+    assert step(15.0) == pytest.approx(pump)  # below arm_rate: the energy law
+    assert step(25.0) == -0.05  # braking, saturated
+    assert step(3.0) == pytest.approx(-0.03)  # still braking until below arm_rest
+    assert step(-2.0) == pytest.approx(0.02)
+    assert step(0.5, q=0.5, qd=-1.0) == pytest.approx(  # released; an apex: the target rises
+        max(-0.05, min(0.05, 10.0 * (sw.energy([0, 0, 0.5, -1.0]) - 0.5 * 0.015 * (
+            1 - math.cos(0.5))) * math.copysign(1, -math.cos(0.5)))))
+    target = sw.columns(d)["swing_up_target_mgl"]
+    step(30.0)  # braking again
+    step(30.0, q=0.7, qd=1.0)  # an apex while braking: no adaptation
+    assert sw.columns(d)["swing_up_target_mgl"] == target
+    # a lost catch with the arm moving at 5 rad/s (< arm_rate): the brake first
+    d = sw.initial_discrete()
+    step(0.0, q=0.1, qd=0.0)
+    assert sw.columns(d)["balancing_at_end"]
+    assert step(5.0, q=0.7, qd=0.0) == -0.05
+    d = sw.initial_discrete()
+    step(0.0, q=0.1, qd=0.0)
+    e = sw.energy([0.0, 0.5, 0.7, 2.0])  # at 0.5 rad/s (< arm_rest): the energy law
+    assert step(0.5, q=0.7, qd=2.0) == pytest.approx(max(-0.05, min(0.05, 10.0 * e)))
+    plain = SwingUpCatch(J_p=1e-4, mgl=0.015, k_e=10.0, u_max=0.05)  # no brake
+    p0, d0 = plain.packed(dt=1e-4), plain.initial_discrete()
+    x = np.array([0.0, 100.0, 2.0, 1.0])
+    _sample(0, 0.0, 0.0, x, c, d0, p0)
+    assert _apply(0.0, 0.0, x, c, d0, p0, c)[0] == pytest.approx(pump)
+    with pytest.raises(ConfigError, match="arm_rate"):
+        SwingUpCatch(J_p=1e-4, mgl=0.015, k_e=10.0, u_max=0.05, arm_rate=1.0, arm_rest=2.0)
+    with pytest.raises(ConfigError, match="arm_brake"):
+        SwingUpCatch(J_p=1e-4, mgl=0.015, k_e=10.0, u_max=0.05, arm_brake=-1.0)

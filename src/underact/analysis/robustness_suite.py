@@ -25,9 +25,13 @@ generator. The built-in criteria:
   (Gaussian noise on the torque drawn every 2 ms and held, std 0 to 1 m g l; the
   benchmark's 1.1 N m is about its pendulum's m g l) and ``torque-response``
   (tau_k = tau_{k-1} + k (tau_des - tau_{k-1}) every 2 ms, k from 0.1 to 2:
-  :class:`~underact.elements.torque_response.TorqueResponse`). Its damping and Coulomb
-  friction variations are not here: the plants' damping is the rig's spread
-  (:mod:`underact.loops`), and no source gives these units' Coulomb friction.
+  :class:`~underact.elements.torque_response.TorqueResponse`), and its damping
+  variation: ``damping:<field>``, each viscous damping of the plant alone (the fields the
+  entry's ``damping`` option sets: Dr and Dp of the rotary pendulums, B_eq and B_p of the
+  cart-pole) at 21 levels from 0 to twice the most any source gives
+  (:func:`damping_ranges`; none where no value is known, as for the inertia wheel). Its
+  Coulomb friction variation is not here: the plant models have no Coulomb term, and no
+  source gives these units' Coulomb friction.
 
 Every run starts from the scenario's initial state on the *nominal* plant (the scenario's
 own perturbation and disturbance are not used), the controller built on the nominal plant,
@@ -74,19 +78,20 @@ import numpy as np
 from .._version import __version__
 from ..controllers.files import make_controller
 from ..disturbances.pulses import GaussianPulses
+from ..elements.swing_up import has_swing_up, swing_up_elements
 from ..errors import ConfigError
 from ..normal_forms.shape_variable import DOMAIN_LIMIT
 from ..observers.rig import balance_residual_column
-from ..registry import plant_entry, plant_for
+from ..registry import plant_entry, plant_for, plant_names
 from ..simulation.simulate import simulate
 from .tune import wilson_interval
 
 __all__ = ["SuiteContext", "RunSetup", "Criterion", "CRITERIA", "register_criterion",
            "criterion_names", "build_criteria", "run_suite", "SuiteResult", "plot_suite",
-           "SUCCESS", "SUCCESS_RIG"]
+           "SUCCESS", "SUCCESS_RIG", "damping_ranges"]
 
-SUCCESS = ("parameters, initial angle, pulses: settled (every position within 1e-3 of zero "
-           "from the settling time to the end of the run, for at least 1 s, within the "
+SUCCESS = ("parameters, damping, initial angle, pulses: settled (every position within 1e-3 "
+           "of zero from the settling time to the end of the run, for at least 1 s, within the "
            "horizon, without divergence); noise, delay, actuator, velocity-noise, "
            "torque-noise, torque-response: balanced (the pendulum within 0.05 rad of "
            "upright over the last second of the horizon)")
@@ -176,6 +181,43 @@ def _parameter_criteria(ctx: SuiteContext) -> list[Criterion]:
             return RunSetup(plant=ctx.nominal.perturbed(**{f: level}), x0=ctx.x0)
         out.append(Criterion(f"param:{f}", f"{f} alone times a factor in 0.75-1.25",
                              f"factor on {f}", levels, 1, setup))
+    return out
+
+
+def damping_ranges(plant: str) -> dict[str, float]:
+    """Each viscous damping field of a plant entry and the damping criterion's largest value:
+    twice the most any source gives (the entry's damped nominal, the top of its rig range).
+    The damping fields are those the entry's ``damping`` option sets; a plant with no known
+    damping values has none."""
+    entry = plant_entry(plant)
+    try:
+        damped = entry.params(damping=True)
+    except (ValueError, ConfigError):
+        return {}  # no damping values are known for this parameter set
+    plain = entry.params()
+    out = {}
+    for f in (f.name for f in dataclasses.fields(damped)):
+        v = getattr(damped, f)
+        if v == getattr(plain, f):
+            continue
+        top = float(v)
+        for r in entry.rig_spread:
+            if r.part == "plant" and r.field == f:
+                top = max(top, r.high if r.mode == "value" else r.high * float(v))
+        out[f] = 2.0 * top
+    return out
+
+
+def _damping(ctx: SuiteContext) -> list[Criterion]:
+    out = []
+    for f, top in damping_ranges(ctx.plant).items():
+        levels = tuple(np.linspace(0.0, top, ctx.n_levels).tolist())
+
+        def setup(level, rng, f=f):
+            return RunSetup(plant=dataclasses.replace(ctx.nominal, **{f: level}), x0=ctx.x0)
+        out.append(Criterion(f"damping:{f}", f"the viscous damping {f} alone from 0 to "
+                             f"{top:.3g} (twice the most a source gives)", f"{f} (SI)",
+                             levels, 1, setup))
     return out
 
 
@@ -325,6 +367,7 @@ register_criterion("actuator", _actuator)
 register_criterion("velocity-noise", _velocity_noise)
 register_criterion("torque-noise", _torque_noise)
 register_criterion("torque-response", _torque_response)
+register_criterion("damping", _damping)
 
 
 def build_criteria(ctx: SuiteContext, names=None) -> list[Criterion]:
@@ -401,10 +444,12 @@ def _rng(seed: int, criterion: str, i_level: int, rep: int) -> np.random.Generat
 def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criteria=None,
               n_levels: int = 21, repetitions: int = 5, pulse_max: float = 3.0,
               seed: int = 0, t_final: float = 15.0, dt: float = 1e-4,
-              progress=None, loop=None) -> SuiteResult:
+              progress=None, loop=None, swing_up: bool | None = None) -> SuiteResult:
     """Run every criterion at every level for every controller (the same setups for every
     controller: a paired comparison). ``progress``: a RunProgress or None. ``loop``: None
-    or an IdealLoop (the ideal loop), or a RigLoop (the module docstring)."""
+    or an IdealLoop (the ideal loop), or a RigLoop (the module docstring). ``swing_up``:
+    every controller under the plant's swing-up and catch (True), the balancing law alone
+    (False), or None: the swing-up on the rig where the plant has one, else none."""
     import pandas as pd
 
     if not controllers:
@@ -423,6 +468,14 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     model = plant_for(nominal)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
     rig = loop is not None and loop.name == "rig"
+    if swing_up is None:
+        swing_up = rig and has_swing_up(entry)
+    if not isinstance(swing_up, bool):
+        raise ConfigError(f"swing-up: expected true, false or none, got {swing_up!r}")
+    if swing_up and not has_swing_up(entry):
+        raise ConfigError(f"swing-up: {plant} has no swing-up (it is given for "
+                          f"{', '.join(n for n in plant_names() if has_swing_up(plant_entry(n)))})")
+    own = swing_up_elements(entry, nominal, "swing-up") if swing_up else ()
     if rig:
         loop = dataclasses.replace(loop, spread=False)  # the nominal unit
         loop.check_entry(entry)
@@ -469,11 +522,11 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
             lps = [s.loop or loop for _, _, _, s in lst]  # held command, the motor last
             sensor = [lp.sensor(entry, dt, sd) for lp, sd in zip(lps, sensor_seeds[c.name],
                                                                   strict=True)]
-            elements = [lp.chain(entry, dt, between=s.elements)
+            elements = [lp.chain(entry, dt, before=own, between=s.elements)
                         for lp, (_, _, _, s) in zip(lps, lst, strict=True)]
             obs = rig_obs
         else:
-            elements = [tuple(s.elements) for _, _, _, s in lst]
+            elements = [own + tuple(s.elements) for _, _, _, s in lst]
             obs = default_observers(stop_on_settle=stop_flag) + (Balanced(),)
         for name, ctrl in zip(controllers, ctrls, strict=True):
             try:  # one batch, one kernel: simulate checks the runs' part types agree
@@ -500,11 +553,13 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     config = {"version": __version__, "plant": plant, "scenario": scenario,
               "controllers": list(controllers), "criteria": [c.name for c in crits],
               "levels": n_levels, "repetitions": repetitions, "pulse_max_mgl": pulse_max,
-              "seed": seed, "t_final": t_final, "dt": dt,
+              "seed": seed, "t_final": t_final, "dt": dt, "swing_up": swing_up,
               "success": SUCCESS_RIG if rig else SUCCESS,
               "loop": loop.to_dict() if rig else {"name": "ideal"},
               "base": ("the rig's nominal unit (damped rigid plant)" if rig else
-                       "nominal plant") + ", scenario's initial state, no scenario disturbance"}
+                       "nominal plant") + ", scenario's initial state, no scenario disturbance"
+              + (", every controller under the swing-up and catch" if swing_up else
+                 ", the balancing law alone")}
     return SuiteResult(runs, tuple(controllers), tuple(crits), config)
 
 
@@ -539,8 +594,9 @@ def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7, ncol=len(names), loc="upper center")
     where = result.config.get("loop", {}).get("name", "ideal")
-    ax.set_title(f"robustness suite on {result.config['plant']}, {where} loop (overall: mean "
-                 f"of the criteria; success per criterion in robustness.json)", fontsize=9)
+    sw = ", under the swing-up and catch" if result.config.get("swing_up") else ""
+    ax.set_title(f"robustness suite on {result.config['plant']}, {where} loop{sw} (overall: "
+                 f"mean of the criteria; success per criterion in robustness.json)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path_scores, dpi=120)
     plt.close(fig)
