@@ -283,6 +283,25 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_cache(args) -> int:
+    from .simulation.cache import cache_dir, clear_cache, entries, max_bytes
+
+    d = cache_dir()
+    if args.clear:
+        n, size = clear_cache(d)
+        print(f"kernel cache {d}: removed {n} entries, {size / 1e6:.1f} MB")
+        return 0
+    es = entries(d)
+    kinds = {"k_": "scalar kernels", "kl_": "lane kernels", "sys_": "derived systems"}
+    print(f"kernel cache {d}: {len(es)} entries, {sum(e.size for e in es) / 1e6:.1f} MB "
+          f"(limit {max_bytes() / 1e6:g} MB, $UNDERACT_CACHE_MAX_MB; least recently used "
+          f"entries are evicted beyond it)")
+    for pre, what in kinds.items():
+        mine = [e for e in es if e.name.startswith(pre)]
+        print(f"  {what}: {len(mine)}, {sum(e.size for e in mine) / 1e6:.1f} MB")
+    return 0
+
+
 def cmd_list(args) -> int:
     from .analysis.compare import default_controllers
     from .registry import controller_entry
@@ -1208,6 +1227,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="rig: also each plant's rig spread (what differs between two units, "
                          "with its source) and track limit")
     ls.set_defaults(func=cmd_list)
+
+    ca = sub.add_parser("cache", help="the kernel cache: its folder, entries and size; "
+                        "--clear empties it")
+    ca.add_argument("--clear", action="store_true", help="remove every entry")
+    ca.set_defaults(func=cmd_cache)
 
     b = sub.add_parser("bench", help="benchmark the engine against numpy, solve_ivp and "
                        "python-control on the same closed loop")

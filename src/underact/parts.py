@@ -78,7 +78,8 @@ def hook(func):
     Not cached by numba on its own: numba's cache checks only the file of the function it
     compiles, so a hook calling a helper from another file (the law calls the RBF) would load
     stale machine code after that helper changed. The kernels built from the hooks are cached
-    (:mod:`underact.simulation.kernel`), under a digest of every source file involved.
+    (:mod:`underact.simulation.kernel`), under a digest of the sources they reach
+    (:mod:`underact.simulation.cache`).
 
     A hook never allocates (no ``np.empty``: it gets its work space as ``scratch``) and never
     keeps an array beyond the call, so numba's reference counting would only cost: an atomic

@@ -166,7 +166,7 @@ def _module_source(exprs: dict, nparams: int, has_f: bool) -> str:
 
 
 def _load_module(src: str):
-    from .simulation.kernel import cache_dir
+    from .simulation.cache import cache_dir
 
     key = hashlib.sha256(src.encode()).hexdigest()[:24]
     mod_name = f"underact_system_{key}"
@@ -691,7 +691,7 @@ def _cached_derivation(key: str):
     """(module, case, closed) of an earlier process's derivation of the same inputs, or None."""
     import json
 
-    from .simulation.kernel import cache_dir
+    from .simulation.cache import cache_dir
 
     meta = cache_dir() / f"sysmeta_{key}.json"
     try:
@@ -705,7 +705,7 @@ def _cached_derivation(key: str):
 def _store_derivation(key: str, mod, case: str, closed: bool) -> None:
     import json
 
-    from .simulation.kernel import cache_dir
+    from .simulation.cache import cache_dir
 
     meta = cache_dir() / f"sysmeta_{key}.json"
     fd, tmp = tempfile.mkstemp(dir=cache_dir(), suffix=".json.tmp")

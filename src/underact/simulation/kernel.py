@@ -7,9 +7,9 @@ hooks as that module's globals and imports it. numba caches the compiled loop ne
 file (``cache=True``), so a new process loads it instead of compiling it again.
 
 The file's name is a digest of everything the machine code depends on: the template, the
-combination, the source files of every hook's module and of this package, and the numba
-and Python versions. A change to any part's source gives a new file (numba's own cache only
-checks the file of the function it compiles, not those of its callees).
+combination, the sources of the modules the hooks (and this factory) reach, and the numba
+and Python versions (:mod:`underact.simulation.cache`). A change to a hook's source, or to a
+helper it calls, gives a new file; a change elsewhere (the CLI, the studies) does not.
 
 Integration is classical fixed-step RK4 on the joint continuous state
 ``X = [x (plant), w (controller), c (elements)]``. The stage-1 derivative at X_{k+1} is
@@ -31,13 +31,11 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import inspect
 import math
 import os
 import sys
 import tempfile
 import threading
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +43,7 @@ import numba
 import numpy as np
 
 from ..parts import FASTMATH_SOURCE
+from .cache import cache_dir, evict, hook_digest, hook_module, reach_digest, touch
 
 __all__ = ["KernelSpec", "build_kernel", "cache_dir", "META_STATUS", "META_DIV_TIME",
            "META_STEPS", "META_N_SAVED", "META_U_PREV", "N_META"]
@@ -393,68 +392,14 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
     return src, s
 
 
+# the modules whose source shapes every generated kernel beside the hooks' own
+_MACHINERY = ("underact.simulation.kernel", "underact.simulation.lanes",
+              "underact.simulation.vectorize")
+
+
 def _name(dispatcher) -> str:
     f = dispatcher.py_func
     return f"{f.__module__}.{f.__qualname__}"
-
-
-_DIGESTS: dict[str, str] = {}
-
-
-def _file_digest(path: str) -> str:
-    if path not in _DIGESTS:
-        try:
-            _DIGESTS[path] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-        except OSError:
-            _DIGESTS[path] = "unreadable"
-    return _DIGESTS[path]
-
-
-def _package_digest() -> str:
-    """Digest of every source file of this package (the hooks' own helpers live there)."""
-    if "__package__" not in _DIGESTS:
-        root = Path(__file__).resolve().parents[1]
-        h = hashlib.sha256()
-        for p in sorted(root.rglob("*.py")):
-            h.update(str(p.relative_to(root)).encode())
-            h.update(_file_digest(str(p)).encode())
-        _DIGESTS["__package__"] = h.hexdigest()
-    return _DIGESTS["__package__"]
-
-
-def _hook_digest(dispatcher) -> str:
-    f = dispatcher.py_func
-    try:
-        path = inspect.getsourcefile(f)
-    except TypeError:
-        path = None
-    if path and os.path.exists(path):
-        return _file_digest(path)
-    code = f.__code__
-    return hashlib.sha256(code.co_code + repr(code.co_consts).encode()).hexdigest()
-
-
-def cache_dir() -> Path:
-    """Where generated kernels live: $UNDERACT_CACHE_DIR, else $XDG_CACHE_HOME/underact, else
-    ~/.cache/underact (a temporary directory, with a warning, if none is writable)."""
-    env = os.environ.get("UNDERACT_CACHE_DIR")
-    if env:
-        base = Path(env)
-    else:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "underact"
-    d = base / "kernels"
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        probe = d / f".probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-        return d
-    except OSError:
-        tmp = Path(tempfile.gettempdir()) / f"underact-kernels-{os.getuid()}"
-        tmp.mkdir(parents=True, exist_ok=True)
-        warnings.warn(f"underact: cannot write the kernel cache in {d}; using {tmp} (set "
-                      f"UNDERACT_CACHE_DIR)", RuntimeWarning, stacklevel=3)
-        return tmp
 
 
 @dataclass(frozen=True)
@@ -473,24 +418,36 @@ _LOCK = threading.Lock()
 
 
 def _kernel_key(src: str, hooks: dict, extra: str = "") -> str:
-    """The digest naming a generated kernel: its source, every hook's name and source file,
-    this package's sources, the numba and Python versions (and ``extra``)."""
+    """The digest naming a generated kernel: its source, every hook's name, the sources of
+    the modules the hooks and this kernel factory reach (:func:`.cache.reach`), the numba
+    and Python versions (and ``extra``)."""
     h = hashlib.sha256(src.encode())
+    modules = set(_MACHINERY)
     for name in sorted(hooks):
-        h.update(f"{name}={_name(hooks[name])}:{_hook_digest(hooks[name])}".encode())
-    h.update(_package_digest().encode())
+        mod = hook_module(hooks[name])
+        h.update(f"{name}={_name(hooks[name])}".encode())
+        if mod is None:  # a hook made by exec: its own code
+            h.update(hook_digest(hooks[name]).encode())
+        else:
+            modules.add(mod)
+    h.update(reach_digest(modules).encode())
     h.update(f"numba {numba.__version__} python {sys.version}{extra}".encode())
     return h.hexdigest()[:24]
 
 
 def _import_generated(path: Path, src: str, mod_name: str, globals_: dict):
     """Write ``src`` to ``path`` (atomically, unless it is there already) and import it as
-    ``mod_name`` with ``globals_`` injected (numba's cache loader imports it by that name)."""
-    if not path.exists() or path.read_text() != src:
+    ``mod_name`` with ``globals_`` injected (numba's cache loader imports it by that name).
+    A new file may evict the least recently used entries (:func:`.cache.evict`)."""
+    new = not path.exists() or path.read_text() != src
+    if new:
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".py.tmp")
         with os.fdopen(fd, "w") as fh:
             fh.write(src)
         os.replace(tmp, path)  # atomic: another process never sees half a file
+        evict(directory=path.parent)
+    else:
+        touch(path)  # the eviction's clock: last used now
     spec_ = importlib.util.spec_from_file_location(mod_name, path)
     mod = importlib.util.module_from_spec(spec_)
     mod.__dict__.update(globals_)
