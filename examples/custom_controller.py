@@ -55,7 +55,7 @@ def deadband_apply(t, u, x, c, d, p, dc):
 class Deadband:
     """The plant's input is 0 while |u| < width (units of the input)."""
 
-    hooks = Hooks({"sample": deadband_sample, "apply": deadband_apply})
+    hooks = Hooks("element", {"sample": deadband_sample, "apply": deadband_apply})
     kind = "deadband"
     n_continuous = 0
     n_discrete = 0
@@ -89,7 +89,7 @@ def peak_update(acc, p, t, dt, X, u, u_cmd, flag):
 class PeakArmAngle:
     """max |x[0]| over the run (the arm angle of the rotary pendulum)."""
 
-    hooks = Hooks({"start": peak_start, "update": peak_update})
+    hooks = Hooks("observer", {"start": peak_start, "update": peak_update})
     kind = "peak-arm-angle"
 
     def n_acc(self, ctx) -> int:
@@ -111,7 +111,7 @@ class PeakArmAngle:
 class ChainPD(ControllerBase):
     """Pole placement on the scaled normal-form chain (no controller state)."""
 
-    hooks = Hooks({"law": chain_pd_law, "check": never_diverges})
+    hooks = Hooks("controller", {"law": chain_pd_law, "check": never_diverges})
     kind = "chain-pd"
 
     def __init__(self, nominal, poles):

@@ -89,7 +89,7 @@ def spring_cart_pole_rhs(t, x, u, fd, p, dx):
 class SpringCartPole:
     """The plant part: compiled hook, state table, numpy dynamics, its normal form."""
 
-    hooks = Hooks({"rhs": spring_cart_pole_rhs})
+    hooks = Hooks("plant", {"rhs": spring_cart_pole_rhs})
     kind = "spring-cart-pole"
     state_names = ("x", "x_dot", "theta", "theta_dot")
     state_units = ("m", "m/s", "rad", "rad/s")

@@ -46,7 +46,7 @@ class ChainParams:
 @dataclass(frozen=True)
 class IdentityNormalForm:
     n: int
-    hooks = Hooks({"in_domain": _in_domain, "to_normal": _to_normal})
+    hooks = Hooks("normal form", {"in_domain": _in_domain, "to_normal": _to_normal})
 
     def packed(self):
         return np.zeros(0)
@@ -74,7 +74,7 @@ class IdentityNormalForm:
 
 
 class IntegratorChain:
-    hooks = Hooks({"rhs": _rhs})
+    hooks = Hooks("plant", {"rhs": _rhs})
     kind = "integrator-chain"
     input_unit = ""
 

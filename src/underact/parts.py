@@ -1,6 +1,11 @@
 """The parts of a closed loop and their declared interfaces.
 
 A simulation is assembled from parts, each a Python object with a compiled (numba) side:
+its class's ``hooks``, a :class:`Hooks` of its kind. The hooks of each kind, their
+arguments and what they return are declared once, in :data:`CONTRACT`, and checked when a
+part class declares them (``hooks = Hooks("element", {...})`` in the class body): a missing,
+unknown or misspelt hook, a function not compiled with :func:`hook`, or one with the wrong
+number of arguments is a ConfigError there, naming the hook and its expected signature.
 
 ==============  ===========================================================================
 part            compiled hooks (scalar code, one run; arrays are 1-D float64 views)
@@ -14,6 +19,8 @@ element         ``sample(k, t, u, x, c, d, p)``: at step boundaries, may update 
                 state d; ``apply(t, u, x, c, d, p, dc) -> (u_out, flag)`` on every
                 evaluation (c: its continuous state, dc: c'); flag = 1.0 when it is
                 limiting (e.g. saturated)
+sensor          ``measure(k, t, x, d, p)``: at step boundaries, writes what the controller
+                sees into d[0:n] (n: the plant's states) from the true state x
 observer        ``start(acc, p, t, X, u, u_cmd, flag)`` at t = 0;
                 ``update(acc, p, t, dt, X, u, u_cmd, flag) -> bool`` after every accepted
                 step (True asks the run to stop, e.g. once settled)
@@ -39,10 +46,11 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["Hooks", "pack", "pack_values", "layout", "field_index", "Plant", "NormalForm",
-           "Controller", "Element", "Observer", "Disturbance", "check_real", "sample_steps",
-           "FASTMATH", "hook", "wrap_pi", "TWO_PI",
-           "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED", "STATUS_CONTROLLER"]
+__all__ = ["Hooks", "HookSpec", "CONTRACT", "pack", "pack_values", "layout", "field_index",
+           "Plant", "NormalForm", "Controller", "Element", "Sensor", "Observer", "Disturbance",
+           "check_real", "sample_steps", "FASTMATH", "hook", "wrap_pi", "TWO_PI",
+           "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED",
+           "STATUS_CONTROLLER"]
 
 # Run status codes. Codes >= STATUS_CONTROLLER belong to a controller's check() hook.
 STATUS_RUNNING = 0
@@ -104,10 +112,98 @@ wrap_pi = hook(_wrap_pi)
 
 
 @dataclass(frozen=True)
-class Hooks:
-    """The compiled functions of one part type, by hook name (see the module docstring)."""
+class HookSpec:
+    """One hook of the contract: its name, its arguments and what it returns."""
 
+    name: str
+    args: tuple[str, ...]
+    returns: str = ""
+
+    def signature(self) -> str:
+        """``name(a, b) -> r``, as the module docstring's table writes it."""
+        return f"{self.name}({', '.join(self.args)})" + (f" -> {self.returns}"
+                                                        if self.returns else "")
+
+
+# The part contract: the hooks of each kind of part (the module docstring's table). The
+# kernel (simulation/kernel.py) calls exactly these, with these arguments.
+CONTRACT: dict[str, tuple[HookSpec, ...]] = {
+    "plant": (HookSpec("rhs", ("t", "x", "u", "fd", "p", "dx")),),
+    "normal form": (HookSpec("in_domain", ("x", "p"), "bool"),
+                    HookSpec("to_normal", ("x", "p", "z"))),
+    "controller": (HookSpec("law", ("t", "x", "z", "w", "p", "dw", "scratch"), "u"),
+                   HookSpec("check", ("w", "p"), "int")),
+    "disturbance": (HookSpec("force", ("t", "p"), "fd"),),
+    "element": (HookSpec("sample", ("k", "t", "u", "x", "c", "d", "p")),
+                HookSpec("apply", ("t", "u", "x", "c", "d", "p", "dc"), "(u_out, flag)")),
+    "sensor": (HookSpec("measure", ("k", "t", "x", "d", "p")),),
+    "observer": (HookSpec("start", ("acc", "p", "t", "X", "u", "u_cmd", "flag")),
+                 HookSpec("update", ("acc", "p", "t", "dt", "X", "u", "u_cmd", "flag"),
+                          "bool")),
+}
+
+
+def _positional_count(func) -> int | None:
+    """The number of positional parameters of ``func`` (None with ``*args``, ``**kw``, a
+    keyword-only parameter or a default: the kernel passes every argument by position)."""
+    import inspect
+
+    try:
+        params = inspect.signature(func).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(q.kind not in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD)
+           or q.default is not q.empty for q in params):
+        return None
+    return len(params)
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """The compiled functions of one part type, by hook name, checked against
+    :data:`CONTRACT` for ``kind`` when the part class declares them."""
+
+    kind: str
     functions: dict
+
+    def __post_init__(self) -> None:
+        if self.kind not in CONTRACT:
+            raise ConfigError(f"Hooks: kind {self.kind!r} is not a kind of part; the kinds "
+                              f"are {', '.join(repr(k) for k in CONTRACT)}")
+        specs = {h.name: h for h in CONTRACT[self.kind]}
+        expected = "; ".join(h.signature() for h in specs.values())
+        where = self._where()
+        if not isinstance(self.functions, dict):
+            raise ConfigError(f"{self.kind} hooks{where}: give a dict of hook name -> compiled "
+                              f"function ({expected})")
+        for name in self.functions:
+            if name not in specs:
+                raise ConfigError(f"{self.kind} hooks{where}: {name!r} is not a hook of a "
+                                  f"{self.kind}; its hooks are {expected}")
+        for name, spec in specs.items():
+            if name not in self.functions:
+                raise ConfigError(f"{self.kind} hooks{where}: missing {spec.signature()}")
+            f = self.functions[name]
+            py = getattr(f, "py_func", None)
+            if py is None:
+                raise ConfigError(f"{self.kind} hook {name}{where}: {f!r} is not compiled; "
+                                  f"decorate it with underact.parts.hook "
+                                  f"({spec.signature()})")
+            n = _positional_count(py)
+            if n != len(spec.args):
+                import inspect
+
+                got = str(inspect.signature(py))
+                raise ConfigError(f"{self.kind} hook {name}{where}: {py.__name__}{got} takes "
+                                  f"{'other than positional arguments' if n is None else f'{n} arguments'}; "
+                                  f"expected {spec.signature()} ({len(spec.args)} positional "
+                                  f"arguments, no defaults)")
+
+    def _where(self) -> str:
+        mods = {getattr(getattr(f, "py_func", f), "__module__", None)
+                for f in (self.functions.values() if isinstance(self.functions, dict) else ())}
+        mods.discard(None)
+        return f" (in {', '.join(sorted(mods))})" if mods else ""
 
     def __getitem__(self, name: str):
         return self.functions[name]
@@ -365,6 +461,33 @@ class Element(Protocol):
 
     def initial_discrete(self) -> np.ndarray:
         """d(0), shape (n_discrete,) (empty for an element without discrete state)."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready configuration with a ``"kind"`` key, rebuilt by ``from_dict(d)`` of the
+        class registered for that kind."""
+
+
+@runtime_checkable
+class Sensor(Protocol):
+    """What the controller sees instead of the true state: sampled, quantized or noisy
+    readings and estimated velocities (e.g. :class:`~underact.sensors.lab.LabSensors`).
+
+    Its discrete state d starts with the measured state (the plant's ``n_states`` values,
+    which the controller and its normal form read); ``measure`` updates it at the step
+    boundaries (``steps_per_sample`` steps apart) from the true state.
+    """
+
+    hooks: ClassVar[Hooks]
+
+    def steps_per_sample(self, dt: float) -> int:
+        """The sampling period in integration steps of ``dt`` (a ConfigError unless whole)."""
+
+    def packed(self, *, dt: float, n_states: int) -> np.ndarray:
+        """The 1-D float64 parameter vector ``p`` of ``measure`` at the step ``dt``, for a
+        plant of ``n_states`` states (a ConfigError for a plant it cannot read)."""
+
+    def initial_discrete(self, *, n_states: int) -> np.ndarray:
+        """d(0): at least ``n_states`` values, the measured state first."""
 
     def to_dict(self) -> dict:
         """JSON-ready configuration with a ``"kind"`` key, rebuilt by ``from_dict(d)`` of the

@@ -272,7 +272,7 @@ class System:
         to_normal = m.nf_to_normal_shape if self.case == "shape-variable" \
             else m.nf_to_normal_flat
         self.nf_class = type(f"{_identifier(self.name)}NormalForm", (GeneratedNormalForm,),
-                             {"hooks": Hooks({"in_domain": m.nf_in_domain,
+                             {"hooks": Hooks("normal form", {"in_domain": m.nf_in_domain,
                                               "to_normal": to_normal})})
         self.params_class = make_dataclass(
             f"{_identifier(self.name)}Params", cls_fields, frozen=True,
@@ -342,7 +342,7 @@ def _plant_class(system: System):
     class SymbolicPlant(ManipulatorPlant):
         """A plant compiled from a user's system (:mod:`underact.symbolic`)."""
 
-        hooks = Hooks({"rhs": mod.rhs})
+        hooks = Hooks("plant", {"rhs": mod.rhs})
         kind = f"system:{system.name}"
         params_class = system.params_class
         uncertain_fields = system.uncertain_fields

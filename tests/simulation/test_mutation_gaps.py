@@ -181,7 +181,7 @@ def _law_inf_at(t, x, z, w, p, dw, scratch):
 class _LQRInfAt(LQRController):
     """LQR whose output is non-finite at one instant T (at the step boundary t = T only)."""
 
-    hooks = Hooks({"law": _law_inf_at, "check": LQRController.hooks["check"]})
+    hooks = Hooks("controller", {"law": _law_inf_at, "check": LQRController.hooks["check"]})
 
     def __init__(self, nominal, T):
         super().__init__(nominal)

@@ -451,7 +451,7 @@ class FiniteTimeController(ControllerBase):
     (Assumption 2) from its input gain at the origin. Its state is Theta_hat (eq. 55).
     """
 
-    hooks = Hooks({"law": _law, "check": _check})
+    hooks = Hooks("controller", {"law": _law, "check": _check})
     kind = "finite-time"
 
     def __init__(self, design: FiniteTimeDesign, nominal, *, warn: bool = True):

@@ -39,7 +39,7 @@ def _check(w, p):
 class LQRController(ControllerBase):
     """u = -K x with K = lqr(A, B, Q, R) on the nominal linearisation at upright."""
 
-    hooks = Hooks({"law": _law, "check": _check})
+    hooks = Hooks("controller", {"law": _law, "check": _check})
     kind = "lqr"
 
     def __init__(self, nominal, *, Q=None, R=None, u_ref: float | None = None,

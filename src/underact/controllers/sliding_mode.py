@@ -86,7 +86,7 @@ def _check(w, p):
 class SlidingModeController(ControllerBase):
     """Boundary-layer sliding mode on the scaled normal form (see module docstring)."""
 
-    hooks = Hooks({"law": _law, "check": _check})
+    hooks = Hooks("controller", {"law": _law, "check": _check})
     kind = "sliding-mode"
 
     def __init__(self, nominal, design: SlidingModeDesign | None = None,

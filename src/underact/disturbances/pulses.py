@@ -42,7 +42,7 @@ class GaussianPulses:
     peak ``amplitude`` at ``centre_s`` with standard deviation ``width_s`` (> 0)."""
 
     pulses: tuple = ()
-    hooks = Hooks({"force": _force})
+    hooks = Hooks("disturbance", {"force": _force})
     kind = "gaussian-pulses"
 
     def __post_init__(self) -> None:

@@ -27,7 +27,7 @@ class SineDisturbance:
 
     amplitude: float = 0.0
     omega: float = 2.0  # rad/s
-    hooks = Hooks({"force": _force})
+    hooks = Hooks("disturbance", {"force": _force})
     kind = "sine"
 
     def __post_init__(self) -> None:

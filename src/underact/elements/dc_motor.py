@@ -114,7 +114,7 @@ class DCMotor(NoDiscreteState):
     nominal: MotorParams | None = None
     compensate_emf: bool = True
     velocity_index: int = 1
-    hooks = Hooks({"sample": no_sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": no_sample, "apply": _apply})
     kind = "dc-motor"
 
     def __post_init__(self) -> None:

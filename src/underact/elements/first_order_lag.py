@@ -31,7 +31,7 @@ class FirstOrderLag(NoDiscreteState):
     """u' = (u_cmd - u) / tau at the plant's input (tau in s, > 0)."""
 
     tau: float
-    hooks = Hooks({"sample": no_sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": no_sample, "apply": _apply})
     kind = "first-order-lag"
     n_continuous = 1
 

@@ -33,7 +33,7 @@ class Saturation(NoDiscreteState):
     """|u| <= u_max at the plant's input (units of the plant's input)."""
 
     u_max: float
-    hooks = Hooks({"sample": no_sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": no_sample, "apply": _apply})
     kind = "saturation"
 
     def __post_init__(self) -> None:

@@ -145,7 +145,7 @@ class SwingUpCatch:
     arm_rate: float = 20.0  # rad/s: an arm faster than this is braked first
     arm_rest: float = 1.0  # rad/s: the brake lets go below this arm speed
     arm_brake: float = 0.0  # the brake's gain, input units per rad/s (0: no brake)
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": _sample, "apply": _apply})
     kind = "swing-up-catch"
     n_continuous = 0
     n_discrete = _D_BR + 1

@@ -43,7 +43,7 @@ class TorqueNoise:
     period: float
     std: float
     seed: int = 0
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": _sample, "apply": _apply})
     kind = "torque-noise"
     n_continuous = 0
     n_discrete = 1

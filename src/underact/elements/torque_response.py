@@ -43,7 +43,7 @@ class TorqueResponse:
 
     period: float
     k: float
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": _sample, "apply": _apply})
     kind = "torque-response"
     n_continuous = 0
     n_discrete = 1

@@ -44,7 +44,7 @@ class ZeroOrderHold:
 
     period: float
     delay: int = 0
-    hooks = Hooks({"sample": _sample, "apply": _apply})
+    hooks = Hooks("element", {"sample": _sample, "apply": _apply})
     kind = "zero-order-hold"
     n_continuous = 0
     n_discrete = 2

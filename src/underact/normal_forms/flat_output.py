@@ -83,7 +83,7 @@ class FlatOutputNormalForm(AngleDomain):
     actuated: int = 0
     unactuated: int = 2
     angle_name: str = "q_u"
-    hooks = Hooks({"in_domain": _in_domain, "to_normal": _to_normal})
+    hooks = Hooks("normal form", {"in_domain": _in_domain, "to_normal": _to_normal})
     n = 4
     domain_limit = DOMAIN_LIMIT
 

@@ -90,7 +90,7 @@ class Balanced(Residual):
     tol: float = BALANCE_TOL  # rad
     exit_band: float = 0.0  # rad; 0 = no early exit
     exit_hold: float = 2.0  # s
-    hooks = Hooks({"start": _bal_start, "update": _bal_update})
+    hooks = Hooks("observer", {"start": _bal_start, "update": _bal_update})
     kind = "balanced"
 
     def __post_init__(self) -> None:
@@ -158,7 +158,7 @@ class TrackLimit(ObserverBase):
 
     limit: float
     index: int = 0
-    hooks = Hooks({"start": _track_start, "update": _track_update})
+    hooks = Hooks("observer", {"start": _track_start, "update": _track_update})
     kind = "track-limit"
 
     def __post_init__(self) -> None:

@@ -123,7 +123,7 @@ class Settling(ObserverBase):
     tol: float = 1e-3  # rad (m for a cart)
     hold: float = 1.0  # s
     stop_early: bool = False
-    hooks = Hooks({"start": _settle_start, "update": _settle_update})
+    hooks = Hooks("observer", {"start": _settle_start, "update": _settle_update})
     kind = "settling"
 
     def __post_init__(self) -> None:
@@ -172,7 +172,7 @@ def _peak_update(acc, p, t, dt, X, u, u_cmd, flag):
 class PeakAbsInput(ObserverBase):
     """max |u| at the plant's input over every step (up to a divergence, if any)."""
 
-    hooks = Hooks({"start": _peak_start, "update": _peak_update})
+    hooks = Hooks("observer", {"start": _peak_start, "update": _peak_update})
     kind = "peak-abs-u"
 
     def initial(self, ctx) -> np.ndarray:
@@ -204,7 +204,7 @@ def _energy_update(acc, p, t, dt, X, u, u_cmd, flag):
 class ControlEnergy(ObserverBase):
     """The integral of u^2 dt (trapezoid over every step); NaN for a diverged run."""
 
-    hooks = Hooks({"start": _energy_start, "update": _energy_update})
+    hooks = Hooks("observer", {"start": _energy_start, "update": _energy_update})
     kind = "control-energy"
 
     def initial(self, ctx) -> np.ndarray:
@@ -238,7 +238,7 @@ def _ise_update(acc, p, t, dt, X, u, u_cmd, flag):
 class ISE(ObserverBase):
     """The integral of each position coordinate squared; NaN for a diverged run."""
 
-    hooks = Hooks({"start": _ise_start, "update": _ise_update})
+    hooks = Hooks("observer", {"start": _ise_start, "update": _ise_update})
     kind = "ise"
 
     def packed(self, ctx) -> np.ndarray:
@@ -281,7 +281,7 @@ class Residual(ObserverBase):
     """max |position| over the last ``window`` seconds; NaN after a divergence or early stop."""
 
     window: float = 2.0  # s
-    hooks = Hooks({"start": _resid_start, "update": _resid_update})
+    hooks = Hooks("observer", {"start": _resid_start, "update": _resid_update})
     kind = "residual"
 
     def __post_init__(self) -> None:
@@ -324,7 +324,7 @@ def _sat_update(acc, p, t, dt, X, u, u_cmd, flag):
 class SaturatedFraction(ObserverBase):
     """The fraction of [0, t_reached] during which an element (saturation) was limiting."""
 
-    hooks = Hooks({"start": _sat_start, "update": _sat_update})
+    hooks = Hooks("observer", {"start": _sat_start, "update": _sat_update})
     kind = "saturated-fraction"
 
     def initial(self, ctx) -> np.ndarray:

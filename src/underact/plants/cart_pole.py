@@ -203,7 +203,7 @@ class CartPole(ManipulatorPlant):
     Every method takes states with extra leading batch axes, ``x.shape == (..., 4)``.
     """
 
-    hooks = Hooks({"rhs": _rhs})
+    hooks = Hooks("plant", {"rhs": _rhs})
     kind = "cart-pole"
     params_class = CartPoleParams
     uncertain_fields = UNCERTAIN_FIELDS

@@ -186,7 +186,7 @@ class InertiaWheelPendulum(ManipulatorPlant):
     Every method takes states with extra leading batch axes, ``x.shape == (..., 4)``.
     """
 
-    hooks = Hooks({"rhs": _rhs})
+    hooks = Hooks("plant", {"rhs": _rhs})
     kind = "inertia-wheel"
     params_class = InertiaWheelParams
     uncertain_fields = UNCERTAIN_FIELDS

@@ -247,7 +247,7 @@ class RotaryPendulum(ManipulatorPlant):
     Every method takes states with extra leading batch axes, ``x.shape == (..., 4)``.
     """
 
-    hooks = Hooks({"rhs": _rhs})
+    hooks = Hooks("plant", {"rhs": _rhs})
     kind = "rotary-pendulum"
     params_class = RotaryPendulumParams
     uncertain_fields = UNCERTAIN_FIELDS

@@ -146,7 +146,7 @@ class LabSensors:
     bias: tuple = (0.0, 0.0)
     seed: int = 0
     velocity_noise_std: tuple = (0.0, 0.0)  # on the velocity estimates (rad/s or m/s)
-    hooks = Hooks({"measure": _measure})
+    hooks = Hooks("sensor", {"measure": _measure})
     kind = "lab-sensors"
 
     def __post_init__(self) -> None:

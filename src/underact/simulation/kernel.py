@@ -42,6 +42,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from ..errors import ConfigError
 from ..parts import FASTMATH_SOURCE
 from .cache import cache_dir, evict, hook_digest, hook_module, reach_digest, touch
 
@@ -67,6 +68,23 @@ class KernelSpec:
     # state index of an angle that the gated controller, and the domain checks, see wrapped
     # to [-pi, pi] (parts.wrap_pi): every upright 2 pi k is the same equilibrium (-1: none)
     wrap: int = -1
+
+    def __post_init__(self) -> None:
+        """Each part's hooks are of its role's kind (parts.CONTRACT)."""
+        roles = [("plant", self.plant, "plant"), ("disturbance", self.disturbance, "disturbance"),
+                 ("normal form", self.normal_form, "normal form"),
+                 ("controller", self.controller, "controller")]
+        roles += [(f"element {i}", e, "element") for i, e in enumerate(self.elements)]
+        roles += [(f"observer {i}", o, "observer") for i, o in enumerate(self.observers)]
+        roles += [("sensor", m, "sensor") for m in self.sensors]
+        for role, hooks, kind in roles:
+            if hooks is None and kind in ("normal form", "controller"):
+                continue
+            got = getattr(hooks, "kind", None)
+            if got != kind:
+                raise ConfigError(f"{role}: its class's `hooks` must be a {kind}'s "
+                                  f"(underact.parts.Hooks({kind!r}, ...)), got "
+                                  + (f"a {got}'s" if got else repr(hooks)))
 
     def hook_functions(self) -> dict:
         """The injected globals: name in the generated source -> dispatcher."""
