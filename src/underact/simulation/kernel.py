@@ -36,7 +36,7 @@ import os
 import sys
 import tempfile
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numba
@@ -106,8 +106,33 @@ class KernelSpec:
         return g
 
 
+@dataclass
+class Blocks:
+    """The per-run tables of a batch, by part: B rows each. What :meth:`Slots.fill` lays out
+    into X, P, D and ACC (the arrays of shape (B, 0) where a part is absent)."""
+
+    x: np.ndarray  # plant states
+    p_plant: np.ndarray
+    p_dist: np.ndarray
+    c: list  # each element's continuous state
+    p_elem: list
+    d_elem: list
+    p_obs: list
+    acc: list
+    w: np.ndarray | None = None  # controller states (None: no controller)
+    p_nf: np.ndarray | None = None
+    p_ctrl: np.ndarray | None = None
+    p_sens: list = field(default_factory=list)  # at most one sensor
+    d_sens: list = field(default_factory=list)
+    nz: int = 0  # normal-form coordinates
+    n_scratch: int = 0  # the controller's scratch size
+    n_view: int = 0  # the wrapped view of the state (nx where the controller sees one)
+
+
 class Slots:
-    """Positions in LAY, assigned in a fixed order for a combination."""
+    """Positions in LAY, assigned in a fixed order for a combination, and :meth:`fill`,
+    which lays a batch's :class:`Blocks` out in that order: the one place that order is
+    written."""
 
     def __init__(self, spec: KernelSpec):
         n_e, n_o, n_s = len(spec.elements), len(spec.observers), len(spec.sensors)
@@ -132,6 +157,37 @@ class Slots:
         self.a_end = take(n_o)
         self.nz, self.n_scratch, self.n_view = take(3)
         self.size = pos
+
+    def fill(self, b: Blocks) -> tuple[np.ndarray, ...]:
+        """(LAY, X, P, D, ACC) of a batch: each table the blocks in slot order, C-contiguous,
+        and LAY the end of each block."""
+        B = b.x.shape[0]
+        none = np.zeros((B, 0))
+        w = none if b.w is None else b.w
+        p_nf = none if b.p_nf is None else b.p_nf
+        p_ctrl = none if b.p_ctrl is None else b.p_ctrl
+        LAY = np.zeros(self.size, dtype=np.int64)
+        regions = [  # (slots, blocks) of each table, in the table's order
+            ([self.x_end, self.w_end] + self.c_end, [b.x, w] + b.c),
+            ([self.p_plant, self.p_dist, self.p_nf, self.p_ctrl] + self.p_sens + self.p_elem
+             + self.p_obs, [b.p_plant, b.p_dist, p_nf, p_ctrl] + b.p_sens + b.p_elem + b.p_obs),
+            (self.ds_end + self.d_end, b.d_sens + b.d_elem),
+            (self.a_end, b.acc)]
+        tables = []
+        for slots, arrays in regions:
+            if len(slots) != len(arrays):
+                raise ValueError("Slots.fill: the blocks do not match the combination")
+            pos = 0
+            for slot, arr in zip(slots, arrays, strict=True):
+                pos += arr.shape[1]
+                LAY[slot] = pos
+            tables.append(np.ascontiguousarray(np.concatenate(arrays, axis=1)) if arrays
+                          else np.ascontiguousarray(none))
+        LAY[self.nz] = b.nz
+        LAY[self.n_scratch] = b.nz + b.n_scratch
+        LAY[self.n_view] = b.nz + b.n_scratch + b.n_view
+        X, P, D, ACC = tables
+        return LAY, X, P, D, ACC
 
 
 _TEMPLATE_HEAD = '''\
