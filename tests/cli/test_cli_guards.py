@@ -1,5 +1,7 @@
 """Guards of the CLI: nothing is ignored, nothing half-written, unstable gains are named."""
 
+import dataclasses
+
 import pytest
 
 from underact import cli
@@ -18,7 +20,13 @@ def saved(tmp_path_factory):
                                          (["--dt", "2e-4"], "--dt"),
                                          (["--t-final", "1"], "--t-final"),
                                          (["--controller", "lqr"], "--controller"),
-                                         (["--u-max", "0.05"], "--u-max")])
+                                         (["--u-max", "0.05"], "--u-max"),
+                                         # given, though equal to its default: still refused
+                                         (["--dt", "1e-4"], "--dt"),
+                                         (["--plant", "qube-servo-2"], "--plant"),
+                                         (["--loop", "ideal"], "--loop"),
+                                         (["--rate", "500"], "--rate"),
+                                         (["--physics", "underact"], "--physics")])
 def test_config_refuses_options_it_would_ignore(saved, capsys, extra, named):
     assert main(["run", "--config", str(saved), *extra]) == 2
     err = capsys.readouterr().err
@@ -73,7 +81,7 @@ def test_interrupt_exits_130_with_one_line(monkeypatch, capsys):
     def interrupted(args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "cmd_list", interrupted)
+    monkeypatch.setitem(cli.COMMANDS, "list", dataclasses.replace(cli.COMMANDS["list"], handler=interrupted))
     assert main(["list"]) == 130
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
@@ -123,3 +131,23 @@ def test_interrupted_compare_keeps_the_complete_runs(tmp_path, monkeypatch, caps
     assert len(err) == 1 and "2 complete runs" in err[0]  # besides the paper's gain warning
     lines = (out / "compare.csv").read_text().strip().splitlines()
     assert len(lines) == 1 + 2
+
+
+def test_an_option_given_at_its_default_counts_as_given(capsys):
+    # the sentinel default, not a comparison with the default's value, decides
+    assert main(["montecarlo", "near-upright", "--rate", "500", "--delay", "0"]) == 2
+    assert "--rate, --delay: options of --loop rig" in capsys.readouterr().err
+    args = cli._common.resolve_defaults(cli.build_parser().parse_args(
+        ["montecarlo", "near-upright", "--seed", "0"]))
+    assert "seed" in args.given and "dt" not in args.given
+    assert args.dt == 1e-4 and type(args.dt) is float and args.seed == 0
+
+
+def test_each_command_declares_its_options_beside_its_handler(capsys):
+    assert set(cli.COMMANDS) == set(cli.ORDER)
+    for c in cli.COMMANDS.values():
+        assert c.options.__module__ == c.handler.__module__, c.name
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = capsys.readouterr().out
+    assert "(default: 0.0001)" in out and "(default: qube-servo-2)" in out

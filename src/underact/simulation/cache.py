@@ -7,7 +7,7 @@ system (``sys_<key>.py``) and its record (``sysmeta_<key>.json``).
 **The key** digests what the machine code depends on, and nothing else: the generated
 source, every hook's name and the source of the module that defines it, the sources of the
 modules those modules import from this package, transitively (:func:`reach`), and the numba
-and Python versions. An edit of ``cli.py`` or of an analysis module therefore leaves every
+and Python versions. An edit of the CLI or of an analysis module therefore leaves every
 kernel valid; an edit of a helper that a hook calls (say ``networks/rbf.py``) renames every
 kernel that reaches it. numba's own cache checks only the file of the function it compiles,
 not those of its callees, which is why the key is ours.
