@@ -22,17 +22,20 @@ import numpy as np
 import underact as ua
 from underact.controllers.base import ControllerBase
 from underact.normal_forms import chain_coefficients, input_gain
-from underact.parts import Hooks, hook
+from underact.parts import Hooks, hook, layout
+
+# the law's packed parameters, by name: the gain, then the chain's n gains k_i scale_i, from
+# index k0 on (the rule of docs/architecture.md: compiled code reads p through the index
+# constants of a layout, never through bare numbers)
+_P = layout("ChainPD", ("gain", "k0"))
 
 
 @hook
 def chain_pd_law(t, x, z, w, p, dw, scratch):
-    # p = [gain, k_1..k_n, scale_1..scale_n]
-    n = z.shape[0]
     v = 0.0
-    for i in range(n):
-        v += p[1 + i] * p[1 + n + i] * z[i]
-    return -p[0] * v
+    for i in range(z.shape[0]):
+        v += p[_P.k0 + i] * z[i]
+    return -p[_P.gain] * v
 
 
 @hook
@@ -125,7 +128,8 @@ class ChainPD(ControllerBase):
         self.k = coeffs[::-1][:-1]  # k_1..k_n
 
     def packed(self) -> np.ndarray:
-        return np.concatenate([[self.gain], self.k, self.scale])
+        # the layout _P: the gain, then k_i scale_i for i = 1..n
+        return np.concatenate([[self.gain], self.k * self.scale])
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "name": self.name, "k": self.k.tolist()}

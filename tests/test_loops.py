@@ -236,7 +236,7 @@ def test_tune_on_the_rig_scores_the_montecarlo_draws(tmp_path):
         run_montecarlo(spec, tmp_path / sc)
         total += int(read_runs(tmp_path / sc)["balanced"].sum())
     assert info["balanced"] == total and info["runs"] == 8
-    from underact.analysis.tune import wilson_interval
+    from underact.analysis.stats import wilson_interval
 
     low = wilson_interval(total, 8)[0]
     assert score >= 100.0 * (1.0 - low)  # ranked first by the Wilson lower bound

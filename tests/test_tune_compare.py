@@ -76,7 +76,7 @@ def test_cli_compare(tmp_path, capsys):
 
 
 def test_wilson_interval_against_the_formula():
-    from underact.analysis.tune import wilson_interval
+    from underact.analysis.stats import wilson_interval
 
     lo, hi = wilson_interval(8, 10)
     z = 1.959963984540054

@@ -10,7 +10,7 @@ import numpy as np
 __all__ = ["json_safe", "dumps"]
 
 
-def json_safe(obj):
+def json_safe(obj):  # noqa: PLR0911 (one return per type)
     """``obj`` with every nan/inf float as None and numpy scalars/arrays as Python values."""
     if isinstance(obj, dict):
         return {str(k): json_safe(v) for k, v in obj.items()}

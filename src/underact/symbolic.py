@@ -803,8 +803,9 @@ def _check_class(M, h, V, q, qd, case: str, potential_in_h: bool) -> None:
                           f"does not depend on {qa})")
 
 
-def _derive(M, h, V, q, qd, params, input_vector, potential_in_h):
-    """The SymPy work: (generated module, case, whether z1 has a closed form)."""
+def _derivation_case(M, h, V, q, qd, params, input_vector):
+    """The class's checks before any derivation: every symbol has a value, M depends on
+    the positions as a normal form needs, B acts on q_a alone. Returns (case, B)."""
     sp = _sympy()
     qa, qu = q
     qad, qud = qd
@@ -827,25 +828,13 @@ def _derive(M, h, V, q, qd, params, input_vector, potential_in_h):
     if B.shape != (2, 1) or sp.simplify(B[1]) != 0:
         raise ConfigError("input_vector: the input must act on the actuated coordinate only "
                           "(B = [b(q), 0])")
-    _check_class(M, h, V, q, qd, case, potential_in_h)
-    # symbols as the generated code names them
-    xa, xad, xu, xud, u, fd = sp.symbols("qa qad qu qud u fd", real=True)
-    P = sp.symbols(" ".join(f"P{i}" for i in range(len(psyms))) + " _unused",
-                   real=True)[:len(psyms)]
-    rn = {qa: xa, qad: xad, qu: xu, qud: xud, **dict(zip(psyms, P, strict=True))}
-    Mx, hx, Vx, Bx = M.subs(rn), h.subs(rn), V.subs(rn), B.subs(rn)
-    rhs_vec = Bx * u + sp.Matrix([0, fd]) - hx
-    det = sp.expand(Mx[0, 0] * Mx[1, 1] - Mx[0, 1] ** 2)
-    acc_a = (Mx[1, 1] * rhs_vec[0] - Mx[0, 1] * rhs_vec[1]) / det
-    acc_u = (Mx[0, 0] * rhs_vec[1] - Mx[0, 1] * rhs_vec[0]) / det
-    s = sp.Symbol("s", real=True)
-    exprs = {}
-    args_x = [xa, xad, xu, xud, u, fd, *P]
-    exprs["accelerations"] = _function_source("accelerations", args_x, [acc_a, acc_u])
-    exprs["mass"] = _function_source("mass", [xa, xu, *P], [Mx[0, 0], Mx[0, 1], Mx[1, 1]])
-    exprs["bias"] = _function_source("bias", [xa, xad, xu, xud, *P], [hx[0], hx[1]])
-    exprs["potential"] = _function_source("potential", [xa, xu, *P], [Vx])
-    exprs["input_vector"] = _function_source("input_vector", [xa, xu, *P], [Bx[0], Bx[1]])
+    return case, B
+
+
+def _normal_form_sources(exprs: dict, case: str, Mx, hx, Vx, xu, P, s, h, qu) -> bool:
+    """The normal form's functions of q_u into ``exprs`` (eq. 7 for the shape variable,
+    the flat output's chain for a constant M); whether z1 has a closed form."""
+    sp = _sympy()
     closed = False
     if case == "shape-variable":
         ratio = sp.factor_terms(sp.cancel(Mx[1, 1] / Mx[0, 1]))
@@ -877,6 +866,36 @@ def _derive(M, h, V, q, qd, params, input_vector, potential_in_h):
         exprs["nf_z3"] = _function_source("nf_z3", [xu, *P], [z3])
         exprs["nf_z4c"] = _function_source("nf_z4c", [xu, *P], [z4c])
         exprs["nf_dz4c"] = _function_source("nf_dz4c", [xu, *P], [sp.diff(z4c, xu)])
+    return closed
+
+
+def _derive(M, h, V, q, qd, params, input_vector, potential_in_h):
+    """The SymPy work: (generated module, case, whether z1 has a closed form)."""
+    sp = _sympy()
+    qa, qu = q
+    qad, qud = qd
+    psyms = list(params)
+    case, B = _derivation_case(M, h, V, q, qd, params, input_vector)
+    _check_class(M, h, V, q, qd, case, potential_in_h)
+    # symbols as the generated code names them
+    xa, xad, xu, xud, u, fd = sp.symbols("qa qad qu qud u fd", real=True)
+    P = sp.symbols(" ".join(f"P{i}" for i in range(len(psyms))) + " _unused",
+                   real=True)[:len(psyms)]
+    rn = {qa: xa, qad: xad, qu: xu, qud: xud, **dict(zip(psyms, P, strict=True))}
+    Mx, hx, Vx, Bx = M.subs(rn), h.subs(rn), V.subs(rn), B.subs(rn)
+    rhs_vec = Bx * u + sp.Matrix([0, fd]) - hx
+    det = sp.expand(Mx[0, 0] * Mx[1, 1] - Mx[0, 1] ** 2)
+    acc_a = (Mx[1, 1] * rhs_vec[0] - Mx[0, 1] * rhs_vec[1]) / det
+    acc_u = (Mx[0, 0] * rhs_vec[1] - Mx[0, 1] * rhs_vec[0]) / det
+    s = sp.Symbol("s", real=True)
+    exprs = {}
+    args_x = [xa, xad, xu, xud, u, fd, *P]
+    exprs["accelerations"] = _function_source("accelerations", args_x, [acc_a, acc_u])
+    exprs["mass"] = _function_source("mass", [xa, xu, *P], [Mx[0, 0], Mx[0, 1], Mx[1, 1]])
+    exprs["bias"] = _function_source("bias", [xa, xad, xu, xud, *P], [hx[0], hx[1]])
+    exprs["potential"] = _function_source("potential", [xa, xu, *P], [Vx])
+    exprs["input_vector"] = _function_source("input_vector", [xa, xu, *P], [Bx[0], Bx[1]])
+    closed = _normal_form_sources(exprs, case, Mx, hx, Vx, xu, P, s, h, qu)
     src = _module_source(exprs, len(psyms), closed)
     mod = _load_module(src)
     if case == "shape-variable" and closed:

@@ -16,7 +16,7 @@ from underact.analysis.montecarlo import (
     run_montecarlo,
     summarize,
 )
-from underact.analysis.tune import wilson_interval
+from underact.analysis.stats import wilson_interval
 from underact.cli import main
 from underact.errors import ConfigError
 

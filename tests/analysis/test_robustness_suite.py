@@ -9,7 +9,7 @@ import pytest
 
 import underact as ua
 from underact.analysis import robustness_suite as rs
-from underact.analysis.tune import wilson_interval
+from underact.analysis.stats import wilson_interval
 from underact.cli import main
 from underact.disturbances.pulses import GaussianPulses, _force
 from underact.errors import ConfigError

@@ -90,7 +90,7 @@ class MonteCarloSpec:
     # stored as its to_dict(), so the manifest names every option of the rig
     loop: object = "ideal"
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # noqa: C901, PLR0912 (a flat list of independent field checks)
         entry = plant_entry(self.plant)
         sc = entry.scenario(self.scenario)
         lp = make_loop(self.loop) if isinstance(self.loop, str) else loop_from_dict(self.loop)
@@ -348,17 +348,10 @@ def _write_json_atomic(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) -> list[Path]:
-    """Run (or resume) the study into ``out``; return the chunk files, in order.
-
-    Every controller is built, the scheduler reached and the manifest compared with an
-    existing one before any file is written; a DIR holding another study is an error.
-    ``progress``: a :class:`underact.progress.RunProgress` (or None). ``scheduler``: the
-    address of a Dask distributed scheduler (or a ``dask.distributed.Client``); its workers
-    compute the chunks and this process writes them.
-    """
-    out = Path(out)
-    mpath = out / "manifest.json"
+def _open_manifest(spec: MonteCarloSpec, out: Path, mpath: Path):
+    """(the spec with its engine path resolved, its JSON, the manifest to write): the
+    study's recorded path on a resume, every controller and draw built (so a bad one fails
+    before any write), and a folder holding another study refused."""
     old = json.loads(mpath.read_text()) if mpath.exists() else None
     old_spec = None
     if old is not None and isinstance(old.get("spec"), dict):
@@ -370,7 +363,6 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
     spec_json = json.dumps(spec.to_dict(), sort_keys=True)
     fields = _study_parts(spec_json)[4]  # builds every controller and draw: fails before any write
     check_study_path(spec)
-    client = connect(scheduler) if scheduler is not None else None
     manifest = {"version": __version__, "spec": spec.to_dict(), "fields": list(fields),
                 "success": loop_from_dict(spec.loop).describe(),
                 "layout": "runs/part-l*-c*-*.parquet",
@@ -384,6 +376,22 @@ def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) 
         if old_spec != manifest["spec"]:
             raise ConfigError(f"--out: {out} holds another study ({mpath}); use a new folder")
         manifest["chunks"] = dict(old.get("chunks", {}))
+    return spec, spec_json, manifest
+
+
+def run_montecarlo(spec: MonteCarloSpec, out, *, progress=None, scheduler=None) -> list[Path]:
+    """Run (or resume) the study into ``out``; return the chunk files, in order.
+
+    Every controller is built, the scheduler reached and the manifest compared with an
+    existing one before any file is written; a DIR holding another study is an error.
+    ``progress``: a :class:`underact.progress.RunProgress` (or None). ``scheduler``: the
+    address of a Dask distributed scheduler (or a ``dask.distributed.Client``); its workers
+    compute the chunks and this process writes them.
+    """
+    out = Path(out)
+    mpath = out / "manifest.json"
+    spec, spec_json, manifest = _open_manifest(spec, out, mpath)
+    client = connect(scheduler) if scheduler is not None else None
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     for p in sorted(runs_dir.glob("part-*.parquet")):  # chunks of a killed run: from their rows

@@ -37,7 +37,7 @@ from ..errors import ConfigError
 from ..registry import plant_entry, plant_for
 from ..simulation.simulate import simulate
 from .robustness import a_ratio_range, linear_analog_report, predicts_divergence
-from .tune import wilson_interval
+from .stats import wilson_interval
 
 __all__ = ["ScenarioOutcome", "ControllerStudy", "RobustStudy", "robust_study"]
 

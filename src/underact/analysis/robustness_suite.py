@@ -84,7 +84,7 @@ from ..normal_forms.shape_variable import DOMAIN_LIMIT
 from ..observers.rig import balance_residual_column
 from ..registry import plant_entry, plant_for, plant_names
 from ..simulation.simulate import simulate
-from .tune import wilson_interval
+from .stats import wilson_interval
 
 __all__ = ["SuiteContext", "RunSetup", "Criterion", "CRITERIA", "register_criterion",
            "criterion_names", "build_criteria", "run_suite", "SuiteResult", "plot_suite",
@@ -452,104 +452,34 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     (False), or None: the swing-up on the rig where the plant has one, else none."""
     import pandas as pd
 
-    if not controllers:
-        raise ConfigError("controller: give at least one controller")
-    if not (isinstance(n_levels, int) and n_levels >= 2):
-        raise ConfigError(f"levels: must be an integer >= 2, got {n_levels!r}")
-    if not (isinstance(repetitions, int) and repetitions >= 1):
-        raise ConfigError(f"repetitions: must be an integer >= 1, got {repetitions!r}")
-    if not (math.isfinite(pulse_max) and pulse_max >= 0):
-        raise ConfigError(f"pulse-max: must be finite and >= 0, got {pulse_max!r}")
-    if not (isinstance(seed, int) and seed >= 0):
-        raise ConfigError(f"seed: must be an integer >= 0, got {seed!r}")
+    _check_suite_options(controllers, n_levels, repetitions, pulse_max, seed)
     entry = plant_entry(plant)
     sc = entry.scenario(scenario)
     nominal = entry.params()
     model = plant_for(nominal)
     ctrls = [make_controller(c, plant, nominal) for c in controllers]
-    rig = loop is not None and loop.name == "rig"
-    if swing_up is None:
-        swing_up = rig and has_swing_up(entry)
-    if not isinstance(swing_up, bool):
-        raise ConfigError(f"swing-up: expected true, false or none, got {swing_up!r}")
-    if swing_up and not has_swing_up(entry):
-        raise ConfigError(f"swing-up: {plant} has no swing-up (it is given for "
-                          f"{', '.join(n for n in plant_names() if has_swing_up(plant_entry(n)))})")
+    loop, swing_up = _suite_loop(entry, plant, loop, swing_up, dt)
+    rig = loop is not None
     own = swing_up_elements(entry, nominal, "swing-up") if swing_up else ()
-    if rig:
-        loop = dataclasses.replace(loop, spread=False)  # the nominal unit
-        loop.check_entry(entry)
-        loop.period(dt)
-    else:
-        loop = None
     # on the rig every criterion moves the rig's true plant: the damped rigid body
     true_nominal = loop.true_nominal(entry) if rig else nominal
     ctx = SuiteContext(plant, true_nominal, model, tuple(sc.x0), float(t_final), n_levels,
                        repetitions, float(pulse_max), dt=float(dt), loop=loop)
     crits = build_criteria(ctx, criteria)
-    setups, sensor_seeds = {}, {}
-    for c in crits:
-        lst, seeds_c = [], []
-        for i, lv in enumerate(c.levels):
-            for r in range(c.repetitions):
-                rng = _rng(seed, c.name, i, r)
-                lst.append((i, float(lv), r, c.setup(lv, rng)))
-                if rig:  # the rig's sensor noise, drawn after the setup's own numbers
-                    seeds_c.append(int(rng.integers(0, 2**52)))
-        setups[c.name], sensor_seeds[c.name] = lst, seeds_c
-    rig_obs = loop.observers(entry) if rig else None
-    if not rig:
-        from ..observers.rig import Balanced
-        from ..observers.standard import default_observers
+    setups, sensor_seeds = _draw_setups(crits, seed, rig)
     total = len(ctrls) * sum(len(v) for v in setups.values())
     if progress:
         progress.start(total)
     frames = []
     for c in crits:
-        lst = setups[c.name]
-        stop = {s.stop_on_settle for _, _, _, s in lst}
-        if len(stop) != 1:
-            raise ConfigError(f"criterion {c.name}: its runs disagree on stop_on_settle")
-        stop_flag = stop.pop()
-        dist = [s.disturbance for _, _, _, s in lst]
-        dist = None if all(d is None for d in dist) else dist
-        sensor = [s.sensor for _, _, _, s in lst]
-        sensor = None if sensor[0] is None else sensor
-        plants = [s.plant for _, _, _, s in lst]
-        x0s = np.array([s.x0 for _, _, _, s in lst], float)
-        # each run's own elements (their parameters may differ between levels)
-        if rig:  # each run's sensor and hold from its loop, the criterion's elements on the
-            lps = [s.loop or loop for _, _, _, s in lst]  # held command, the motor last
-            sensor = [lp.sensor(entry, dt, sd) for lp, sd in zip(lps, sensor_seeds[c.name],
-                                                                  strict=True)]
-            elements = [lp.chain(entry, dt, before=own, between=s.elements)
-                        for lp, (_, _, _, s) in zip(lps, lst, strict=True)]
-            obs = rig_obs
-        else:
-            elements = [own + tuple(s.elements) for _, _, _, s in lst]
-            obs = default_observers(stop_on_settle=stop_flag) + (Balanced(),)
+        runs = _criterion_runs(c, setups[c.name], sensor_seeds[c.name], entry, loop, own, dt)
         for name, ctrl in zip(controllers, ctrls, strict=True):
-            try:  # one batch, one kernel: simulate checks the runs' part types agree
-                table = simulate(plants, ctrl, x0s, disturbance=dist, sensor=sensor,
-                                 elements=elements, observers=obs, t_final=t_final, dt=dt,
-                                 seeds=seed)
-            except ConfigError as exc:
-                raise ConfigError(f"criterion {c.name}: {exc}") from None
-            df = table.to_pandas()
-            df["success"] = df["balanced" if rig else c.success].astype(bool)
-            df["criterion"] = c.name
-            df["level_index"] = [i for i, _, _, _ in lst]
-            df["level"] = [lv for _, lv, _, _ in lst]
-            df["repetition"] = [r for _, _, r, _ in lst]
-            df["controller"] = name
-            df["x0"] = [list(map(float, s.x0)) for _, _, _, s in lst]
-            df["run_config"] = [json.dumps(cfg) for cfg in table.configs]  # re-runnable
-            frames.append(df)
+            frames.append(_criterion_frame(c, setups[c.name], runs, name, ctrl, rig,
+                                           t_final=t_final, dt=dt, seed=seed))
             if progress:
-                progress.advance(len(lst), f"{c.name}, {name}")
+                progress.advance(len(setups[c.name]), f"{c.name}, {name}")
     if progress:
         progress.finish()
-    runs = pd.concat(frames, ignore_index=True)
     config = {"version": __version__, "plant": plant, "scenario": scenario,
               "controllers": list(controllers), "criteria": [c.name for c in crits],
               "levels": n_levels, "repetitions": repetitions, "pulse_max_mgl": pulse_max,
@@ -560,7 +490,104 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
                        "nominal plant") + ", scenario's initial state, no scenario disturbance"
               + (", every controller under the swing-up and catch" if swing_up else
                  ", the balancing law alone")}
-    return SuiteResult(runs, tuple(controllers), tuple(crits), config)
+    return SuiteResult(pd.concat(frames, ignore_index=True), tuple(controllers), tuple(crits),
+                       config)
+
+
+def _check_suite_options(controllers, n_levels, repetitions, pulse_max, seed) -> None:
+    if not controllers:
+        raise ConfigError("controller: give at least one controller")
+    if not (isinstance(n_levels, int) and n_levels >= 2):
+        raise ConfigError(f"levels: must be an integer >= 2, got {n_levels!r}")
+    if not (isinstance(repetitions, int) and repetitions >= 1):
+        raise ConfigError(f"repetitions: must be an integer >= 1, got {repetitions!r}")
+    if not (math.isfinite(pulse_max) and pulse_max >= 0):
+        raise ConfigError(f"pulse-max: must be finite and >= 0, got {pulse_max!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ConfigError(f"seed: must be an integer >= 0, got {seed!r}")
+
+
+def _suite_loop(entry, plant: str, loop, swing_up, dt: float):
+    """(the rig loop on its nominal unit, or None for the ideal loop; whether every
+    controller runs under the swing-up), each checked against the plant."""
+    rig = loop is not None and loop.name == "rig"
+    if swing_up is None:
+        swing_up = rig and has_swing_up(entry)
+    if not isinstance(swing_up, bool):
+        raise ConfigError(f"swing-up: expected true, false or none, got {swing_up!r}")
+    if swing_up and not has_swing_up(entry):
+        raise ConfigError(f"swing-up: {plant} has no swing-up (it is given for "
+                          f"{', '.join(n for n in plant_names() if has_swing_up(plant_entry(n)))})")
+    if not rig:
+        return None, swing_up
+    loop = dataclasses.replace(loop, spread=False)  # the nominal unit
+    loop.check_entry(entry)
+    loop.period(dt)
+    return loop, swing_up
+
+
+def _draw_setups(crits, seed: int, rig: bool):
+    """Each criterion's (level index, level, repetition, setup), drawn from its own streams,
+    and on the rig each run's sensor-noise seed (drawn after the setup's own numbers)."""
+    setups, sensor_seeds = {}, {}
+    for c in crits:
+        lst, seeds_c = [], []
+        for i, lv in enumerate(c.levels):
+            for r in range(c.repetitions):
+                rng = _rng(seed, c.name, i, r)
+                lst.append((i, float(lv), r, c.setup(lv, rng)))
+                if rig:
+                    seeds_c.append(int(rng.integers(0, 2**52)))
+        setups[c.name], sensor_seeds[c.name] = lst, seeds_c
+    return setups, sensor_seeds
+
+
+def _criterion_runs(c, lst, sensor_seeds, entry, loop, own, dt) -> dict:
+    """The batch of one criterion's runs: plants, starts, disturbances, sensors, each run's
+    elements (their parameters may differ between levels) and the observers."""
+    stop = {s.stop_on_settle for _, _, _, s in lst}
+    if len(stop) != 1:
+        raise ConfigError(f"criterion {c.name}: its runs disagree on stop_on_settle")
+    dist = [s.disturbance for _, _, _, s in lst]
+    sensor = [s.sensor for _, _, _, s in lst]
+    runs = {"plants": [s.plant for _, _, _, s in lst],
+            "x0s": np.array([s.x0 for _, _, _, s in lst], float),
+            "dist": None if all(d is None for d in dist) else dist,
+            "sensor": None if sensor[0] is None else sensor}
+    if loop is not None:  # each run's sensor and hold from its loop, the criterion's
+        lps = [s.loop or loop for _, _, _, s in lst]  # elements on the held command, the motor last
+        runs["sensor"] = [lp.sensor(entry, dt, sd)
+                          for lp, sd in zip(lps, sensor_seeds, strict=True)]
+        runs["elements"] = [lp.chain(entry, dt, before=own, between=s.elements)
+                            for lp, (_, _, _, s) in zip(lps, lst, strict=True)]
+        runs["obs"] = loop.observers(entry)
+    else:
+        from ..observers.rig import Balanced
+        from ..observers.standard import default_observers
+
+        runs["elements"] = [own + tuple(s.elements) for _, _, _, s in lst]
+        runs["obs"] = default_observers(stop_on_settle=stop.pop()) + (Balanced(),)
+    return runs
+
+
+def _criterion_frame(c, lst, runs: dict, name: str, ctrl, rig: bool, *, t_final, dt, seed):
+    """One controller on one criterion's batch: its rows, with the criterion's columns."""
+    try:  # one batch, one kernel: simulate checks the runs' part types agree
+        table = simulate(runs["plants"], ctrl, runs["x0s"], disturbance=runs["dist"],
+                         sensor=runs["sensor"], elements=runs["elements"],
+                         observers=runs["obs"], t_final=t_final, dt=dt, seeds=seed)
+    except ConfigError as exc:
+        raise ConfigError(f"criterion {c.name}: {exc}") from None
+    df = table.to_pandas()
+    df["success"] = df["balanced" if rig else c.success].astype(bool)
+    df["criterion"] = c.name
+    df["level_index"] = [i for i, _, _, _ in lst]
+    df["level"] = [lv for _, lv, _, _ in lst]
+    df["repetition"] = [r for _, _, r, _ in lst]
+    df["controller"] = name
+    df["x0"] = [list(map(float, s.x0)) for _, _, _, s in lst]
+    df["run_config"] = [json.dumps(cfg) for cfg in table.configs]  # re-runnable
+    return df
 
 
 def plot_suite(result: SuiteResult, path_scores, path_levels) -> None:

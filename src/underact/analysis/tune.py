@@ -43,10 +43,10 @@ from ..errors import ConfigError
 from ..observers.rig import balance_residual_column
 from ..registry import plant_entry, random_plants
 from ..simulation.simulate import simulate
+from .stats import wilson_interval
 
 __all__ = ["TuneResult", "tune", "design_from_params", "score_design", "score_robust",
-           "score_rig",
-           "RobustSet", "wilson_interval"]
+           "score_rig", "RobustSet"]
 
 
 @dataclass(frozen=True)
@@ -67,14 +67,6 @@ class RobustSet:
         """The set as plain values, with a description of the distribution."""
         return {"spread": self.spread, "n_plants": self.n_plants, "seed": self.seed,
                 "distribution": "uniform factor per uncertain parameter"}
-
-
-def wilson_interval(k: int, n: int) -> tuple[float, float]:
-    """The Wilson 95 % interval of a success rate k/n (scipy's binomtest)."""
-    from scipy.stats import binomtest
-
-    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def poles_from_bandwidth(lam: float, spread: float, n: int) -> np.ndarray:
@@ -252,6 +244,95 @@ def score_rig(design: FiniteTimeDesign, plant: str, scenarios, robust: RobustSet
     return score, info
 
 
+def _check_tune_options(scenarios, budget, u_max, saturate) -> None:
+    if not scenarios:
+        raise ConfigError("scenarios: give at least one scenario")
+    if not isinstance(budget, int) or budget < 1:
+        raise ConfigError(f"budget: must be an integer >= 1, got {budget!r}")
+    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
+        raise ConfigError(f"u_max: must be finite and > 0, got {u_max!r}")
+    if saturate and u_max is None:
+        raise ConfigError("saturate: needs u_max")
+
+
+def _check_rig_tune(entry, loop, robust, u_max, saturate) -> None:
+    if robust is None:
+        raise ConfigError("--loop rig: tune needs --robust (the rig's draws it is tuned on)")
+    if u_max is not None or saturate:
+        raise ConfigError("--u-max, --saturate: not with --loop rig (the amplifier is the "
+                          "rig's limit)")
+    loop.check_entry(entry)
+
+
+def _a_start(plant: str, base, a_factor, robust):
+    """(the base design with a fixed a_factor applied, a_factor's start): with "search",
+    the largest a_true/a_nom over the robust set's box; a number, that; None, the preset's."""
+    if isinstance(a_factor, str):
+        if a_factor != "search":
+            raise ConfigError(f"a_factor: a number > 0 or 'search', got {a_factor!r}")
+        if robust is None:
+            raise ConfigError("a_factor: 'search' needs a robust set (--robust)")
+        from .robustness import a_ratio_range
+
+        return base, a_ratio_range(plant_entry(plant).params(), robust.spread)[1]
+    if a_factor is not None:
+        if not (isinstance(a_factor, (int, float)) and math.isfinite(a_factor)
+                and a_factor > 0):
+            raise ConfigError(f"a_factor: must be finite and > 0, got {a_factor!r}")
+        base = base.with_(a_factor=float(a_factor))
+    return base, base.a_factor
+
+
+class _Objective:
+    """The search's objective over v = (log lambda, log(spread - 1), log10 Gamma[, log
+    a_factor]): each design scored once (Nelder-Mead re-evaluates its start, and the runs
+    are deterministic), the budget kept, the best design and every evaluation recorded."""
+
+    def __init__(self, evaluate, base, a0: float, search_a: bool, budget: int, log):
+        self.evaluate, self.base, self.a0, self.search_a = evaluate, base, a0, search_a
+        self.budget, self.log = budget, log
+        self.history: list = []
+        self.best: dict = {"score": math.inf}
+        self.seen: dict = {}
+
+    def unpack(self, v):
+        a = float(np.exp(v[3])) if self.search_a else self.a0
+        return float(np.exp(v[0])), float(1.0 + np.exp(v[1])), float(10.0 ** v[2]), a
+
+    def __call__(self, v) -> float:
+        key = tuple(np.round(np.asarray(v, float), 12))
+        if key in self.seen:
+            return self.seen[key]
+        if len(self.history) >= self.budget:
+            return self.best["score"] + 1.0  # budget spent: stop improving
+        lam, spread, gamma, af = self.unpack(v)
+        d = design_from_params(lam, spread, gamma, self.base, a_factor=af)
+        score, info = self.evaluate(d)
+        self.history.append({"lambda": lam, "spread": spread, "gamma": gamma, "a_factor": af,
+                             "score": score, **info})
+        if self.log:
+            self.log(f"[{len(self.history):3d}/{self.budget}] lambda = {lam:.4g}, spread = "
+                     f"{spread:.4g}, Gamma = {gamma:.3g}, a_factor = {af:.4g}: score "
+                     f"{score:.4g}")
+        if score < self.best["score"]:
+            self.best.update(score=score, design=d, params={"lambda": lam, "spread": spread,
+                                                            "gamma": gamma, "a_factor": af},
+                             info=info)
+        self.seen[key] = score
+        return score
+
+
+def _start_simplex(v0: np.ndarray, seed: int, search_a: bool) -> np.ndarray:
+    """Nelder-Mead's first simplex: v0 and one random step of 0.2-0.5 along each axis (with
+    a_factor searched, a step below the worst case it starts at)."""
+    rng = np.random.default_rng(seed)
+    k = v0.size
+    steps = rng.uniform(0.2, 0.5, k) * rng.choice([-1, 1], k)
+    if search_a:
+        steps[3] = -abs(steps[3]) * 0.4  # a_factor: start at the worst case, step below it
+    return np.array([v0] + [v0 + np.diag(steps)[i] for i in range(k)])
+
+
 def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
          budget: int = 40, seed: int = 0, dt: float = 1e-4, t_final: float | None = None,
          start: tuple[float, float, float] | None = None, saturate: bool = False,
@@ -265,81 +346,31 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
     that gives the input leak one sign on the whole set. ``a_estimator`` (1/s) sets the
     design's estimator of a (None: the preset's; 0: off); with it, a_factor is a_hat's start.
     """
-    if not scenarios:
-        raise ConfigError("scenarios: give at least one scenario")
-    if not isinstance(budget, int) or budget < 1:
-        raise ConfigError(f"budget: must be an integer >= 1, got {budget!r}")
-    if u_max is not None and not (math.isfinite(u_max) and u_max > 0):
-        raise ConfigError(f"u_max: must be finite and > 0, got {u_max!r}")
-    if saturate and u_max is None:
-        raise ConfigError("saturate: needs u_max")
+    _check_tune_options(scenarios, budget, u_max, saturate)
     entry = plant_entry(plant)
     rig = loop is not None and loop.name == "rig"
     if rig:
-        if robust is None:
-            raise ConfigError("--loop rig: tune needs --robust (the rig's draws it is tuned on)")
-        if u_max is not None or saturate:
-            raise ConfigError("--u-max, --saturate: not with --loop rig (the amplifier is the "
-                              "rig's limit)")
-        loop.check_entry(entry)
+        _check_rig_tune(entry, loop, robust, u_max, saturate)
     # on the rig: from the design made for it, where the plant has one
     base_name = "hardware" if rig and entry.hardware_poles is not None else "tuned"
     base = preset_design(base_name, entry)
     if a_estimator is not None:
         base = base.with_(a_estimator=float(a_estimator))  # validated by the design
     search_a = isinstance(a_factor, str)
-    if search_a:
-        if a_factor != "search":
-            raise ConfigError(f"a_factor: a number > 0 or 'search', got {a_factor!r}")
-        if robust is None:
-            raise ConfigError("a_factor: 'search' needs a robust set (--robust)")
-        from .robustness import a_ratio_range
-
-        a0 = a_ratio_range(plant_entry(plant).params(), robust.spread)[1]
+    base, a0 = _a_start(plant, base, a_factor, robust)
+    if rig:
+        def evaluate(d):
+            return score_rig(d, plant, scenarios, robust, loop, dt=dt, t_final=t_final)
+    elif robust is None:
+        def evaluate(d):
+            return score_design(d, plant, scenarios, u_max=u_max, dt=dt, t_final=t_final,
+                                saturate=saturate)
     else:
-        if a_factor is not None:
-            if not (isinstance(a_factor, (int, float)) and math.isfinite(a_factor)
-                    and a_factor > 0):
-                raise ConfigError(f"a_factor: must be finite and > 0, got {a_factor!r}")
-            base = base.with_(a_factor=float(a_factor))
-        a0 = base.a_factor
-    history = []
-    best = {"score": math.inf}
-
-    def unpack(v):
-        a = float(np.exp(v[3])) if search_a else a0
-        return float(np.exp(v[0])), float(1.0 + np.exp(v[1])), float(10.0 ** v[2]), a
-
-    seen: dict = {}
-
-    def objective(v):
-        key = tuple(np.round(np.asarray(v, float), 12))
-        if key in seen:  # Nelder-Mead re-evaluates its start: the runs are deterministic
-            return seen[key]
-        if len(history) >= budget:
-            return best["score"] + 1.0  # budget spent: stop improving
-        lam, spread, gamma, af = unpack(v)
-        d = design_from_params(lam, spread, gamma, base, a_factor=af)
-        if rig:
-            score, info = score_rig(d, plant, scenarios, robust, loop, dt=dt, t_final=t_final)
-        elif robust is None:
-            score, info = score_design(d, plant, scenarios, u_max=u_max, dt=dt,
-                                       t_final=t_final, saturate=saturate)
-        else:
-            score, info = score_robust(d, plant, scenarios, robust, u_max=u_max, dt=dt,
-                                       t_final=t_final, saturate=saturate)
-        history.append({"lambda": lam, "spread": spread, "gamma": gamma, "a_factor": af,
-                        "score": score, **info})
-        if log:
-            log(f"[{len(history):3d}/{budget}] lambda = {lam:.4g}, spread = {spread:.4g}, "
-                f"Gamma = {gamma:.3g}, a_factor = {af:.4g}: score {score:.4g}")
-        if score < best["score"]:
-            best.update(score=score, design=d, params={"lambda": lam, "spread": spread,
-                                                       "gamma": gamma, "a_factor": af},
-                        info=info)
-        seen[key] = score
-        return score
-
+        def evaluate(d):
+            return score_robust(d, plant, scenarios, robust, u_max=u_max, dt=dt,
+                                t_final=t_final, saturate=saturate)
+    objective = _Objective(evaluate, base, a0, search_a, budget, log)
+    history, best = objective.history, objective.best
     lam0, spread0, gamma0 = (preset_start(plant, base_name) if start is None else start)
     if spread0 <= 1:
         raise ConfigError(f"start spread: must be > 1 for the search, got {spread0!r}")
@@ -347,16 +378,10 @@ def tune(scenarios, *, plant: str = "qube-servo-2", u_max: float | None = None,
                   + ([math.log(a0)] if search_a else []))
     objective(v0)
     start_score = history[0]["score"]
-    rng = np.random.default_rng(seed)
-    k = v0.size
-    steps = rng.uniform(0.2, 0.5, k) * rng.choice([-1, 1], k)
-    if search_a:
-        steps[3] = -abs(steps[3]) * 0.4  # a_factor: start at the worst case, step below it
-    simplex = [v0] + [v0 + np.diag(steps)[i] for i in range(k)]
     if budget > 1:
         minimize(objective, v0, method="Nelder-Mead",
-                 options={"initial_simplex": np.array(simplex), "maxfev": 4 * budget,
-                          "xatol": 1e-3, "fatol": 1e-4})
+                 options={"initial_simplex": _start_simplex(v0, seed, search_a),
+                          "maxfev": 4 * budget, "xatol": 1e-3, "fatol": 1e-4})
     d = best["design"].with_(name="tuned-search")
     return TuneResult(design=d, score=best["score"], start_score=start_score,
                       params=best["params"], start_params={"lambda": lam0, "spread": spread0,

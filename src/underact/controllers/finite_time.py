@@ -69,7 +69,7 @@ class FiniteTimeDesign:
     # a_hat relaxes to its start; 0 = unlimited memory (the default)
     a_forgetting: float = 0.0
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # noqa: C901 (a flat list of independent field checks)
         b = np.asarray(self.beta, dtype=np.float64)
         if b.ndim != 1 or b.size < 1 or not np.all(np.isfinite(b)) or np.any(b <= 0):
             raise ConfigError(f"beta: every gain must be finite and > 0, got {self.beta!r}")
@@ -252,7 +252,7 @@ STATUS_THETA_OVERFLOW = STATUS_CONTROLLER  # |Theta_hat| beyond theta_hat_max
 
 
 @hook
-def _estimate_a(z, w, p, dw, o, work):
+def _estimate_a(z, w, p, dw, o, work):  # noqa: C901, PLR0912 (a compiled hook: one function, one piece of machine code)
     """a_hat from the unactuated row, least squares over all data so far; writes w' at o.
 
     For the shape-variable class the unactuated row divided by m_au/cos(q_u) reads

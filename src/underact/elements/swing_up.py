@@ -67,7 +67,7 @@ _D_BR = _D_QD + 1
 
 
 @hook
-def _sample(k, t, u, x, c, d, p):
+def _sample(k, t, u, x, c, d, p):  # noqa: C901 (a compiled hook: one function, one piece of machine code)
     q = wrap_pi(x[int(p[_P.iu])])
     qd = x[int(p[_P.ivu])]
     w = abs(x[int(p[_P.iva])])

@@ -41,7 +41,7 @@ CONTROL_WEIGHT = 0.01  # the reward's weight of (u / u_max)^2
 _STEPPERS: dict = {}
 
 
-def _steppers(rhs, apply):
+def _steppers(rhs, apply):  # noqa: C901 (compiled closures over the hooks, built in one place)
     """The compiled batch stepper for a plant ``rhs`` hook and an input element's ``apply``
     hook (None: the action is the plant's input), compiled once per process and pair."""
     key = (rhs, apply)
@@ -117,7 +117,7 @@ class _Batch:
     u_max: float | None
     model: str | None
 
-    def __post_init__(self):
+    def __post_init__(self):  # noqa: C901, PLR0912 (a flat list of independent field checks)
         from ..registry import plant_entry, plant_for
 
         if self.task not in TASKS:

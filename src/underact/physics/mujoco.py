@@ -138,125 +138,174 @@ def simulate_mujoco(params, x0, *, t_final: float, dt: float = 1e-4, controller=
     d.qpos[[pa, pu]] = x0[[0, 2]]
     d.qvel[[va, vu]] = x0[[1, 3]]
     mujoco.mj_forward(m, d)
-    law = None
-    if controller is not None:
-        from ..controllers.wrapped import unwrap
-
-        controller, own = unwrap(controller)
-        elements = tuple(own) + tuple(elements)
-    elems = []
-    for e in elements:
-        if e.n_continuous:
-            raise ConfigError(f"simulate_mujoco: element {type(e).__name__} has continuous "
-                              f"state, which the MuJoCo loop does not integrate")
-        elems.append((e.hooks["sample"], e.hooks["apply"], np.asarray(e.packed(dt=dt), float),
-                      np.array(e.initial_discrete(), float)))
-    gates = [i for i, e in enumerate(elements) if getattr(e, "gates_controller", False)]
-    gate = gates[0] if gates else None
-    wrap = int(getattr(elements[gate], "wraps_angle", -1)) if gate is not None else -1
-    c_empty = np.zeros(0)
-    if sensor is not None:
-        if controller is None:
-            raise ConfigError("sensor: a sensor needs a controller (it feeds the controller)")
-        measure = sensor.hooks["measure"]
-        s_p = np.asarray(sensor.packed(dt=dt, n_states=4), float)
-        s_d = np.array(sensor.initial_discrete(n_states=4), float)
-    if controller is not None:
-        from ..controllers.base import HeldLaw
-
-        law = HeldLaw(controller)
-        nf_p = controller.normal_form.packed()
-        w = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
-        in_domain = controller.normal_form.hooks["in_domain"]
-    from ..observers.standard import ObserverContext, default_observers
-    from ..simulation.simulate import RunInfo
-
-    model = plant_for(params)
-    obs = tuple(observers) if observers is not None else default_observers(
-        stop_on_settle=stop_on_settle)
-    ctx = ObserverContext(dt=dt, t_final=n_steps * dt, state_names=tuple(model.state_names),
-                          position_indices=tuple(model.position_indices),
-                          periodic_indices=(wrap,) if wrap >= 0 else ())
-    o_hooks = [(o.hooks["start"], o.hooks["update"], np.asarray(o.packed(ctx), float),
-                np.array(o.initial(ctx), float)) for o in obs]
+    loop = _MujocoLoop(params, dt, n_steps, controller, u, sensor, elements, observers,
+                       stop_on_settle)
     ts, xs, us = [], [], []
-    diverged, t_div, reason, stopped = False, math.nan, None, False
     x = np.empty(4)
-    t_reached = 0.0
-
     for k in range(n_steps + 1):
         t = k * dt
         x[0], x[1], x[2], x[3] = d.qpos[pa], d.qvel[va], d.qpos[pu], d.qvel[vu]
         if not np.all(np.isfinite(x)):
-            diverged, t_div, reason = True, t, "state not finite"
+            loop.diverge(t, "state not finite")
             break
-        y = x
-        if law is not None and sensor is not None:
-            measure(k, t, x, s_d, s_p)
-            y = s_d[:4].copy()
-        active = True
-        if gate is not None:  # the switching element decides first (as in the kernel)
-            g_sample, _, g_p, g_d = elems[gate]
-            g_sample(k, t, 0.0, x, c_empty, g_d, g_p)
-            active = g_d[0] != 0.0
-        xc, yc = x, y
-        if wrap >= 0 and active:  # as the kernel: the controller sees the angle wrapped
-            xc, yc = x.copy(), y.copy()
-            xc[wrap], yc[wrap] = wrap_pi(x[wrap]), wrap_pi(y[wrap])
-        if law is not None and active and not (in_domain(xc, nf_p) and in_domain(yc, nf_p)):
-            diverged, t_div, reason = True, t, "left the normal form's domain"
+        step = loop.input(k, t, x)
+        if step is None:  # left the domain
             break
-        if law is not None and active:
-            uk, k1 = law(t, yc, w)
-        elif law is not None:  # the controller rests: u_cmd = 0, its state held
-            uk, k1 = 0.0, np.zeros_like(w)
-        elif u is not None:
-            uk = float(u(t))
-        else:
-            uk = 0.0
-        u_cmd, flag = float(uk), 0.0
-        for i, (sample, apply, e_p, e_d) in enumerate(elems):
-            if i != gate:
-                sample(k, t, uk, x, c_empty, e_d, e_p)
-            uk, f = apply(t, uk, x, c_empty, e_d, e_p, c_empty)
-            flag = max(flag, f)
-        X = np.concatenate([x, w]) if law is not None else x.copy()
-        t_reached = t
-        if k == 0:
-            for start, _, o_p, acc in o_hooks:
-                start(acc, o_p, 0.0, X, float(uk), u_cmd, flag)
-        else:
-            for _, update, o_p, acc in o_hooks:
-                if update(acc, o_p, t, dt, X, float(uk), u_cmd, flag):
-                    stopped = True
-        if k % save_every == 0 or k == n_steps or stopped:  # the last state is always kept
+        uk, u_cmd, flag, active, yc, k1 = step
+        loop.observe(k, t, x, uk, u_cmd, flag)
+        if k % save_every == 0 or k == n_steps or loop.stopped:  # the last state is kept
             ts.append(t)
             xs.append(x.copy())
             us.append(float(uk))
-        if k == n_steps or stopped:
+        if k == n_steps or loop.stopped:
             break
-        if law is not None and active:  # RK4 on w with x (or y) held
-            w = law.advance(t, yc, w, dt, k1)
+        if loop.law is not None and active:  # RK4 on w with x (or y) held
+            loop.w = loop.law.advance(t, yc, loop.w, dt, k1)
         d.ctrl[0] = uk
         d.qfrc_applied[:] = 0.0
         if disturbance is not None:
             d.qfrc_applied[vu] = float(disturbance(t))
         mujoco.mj_step(m, d)
-    info = RunInfo(dt=dt, t_end=n_steps * dt, t_reached=t_reached, diverged=diverged,
-                   stopped_early=stopped, state_names=ctx.state_names,
-                   position_indices=ctx.position_indices)
-    metrics = {}
-    for o, (_, _, _, acc) in zip(obs, o_hooks, strict=True):
-        metrics.update(o.columns(acc, info))
-    metrics = {k: (None if isinstance(v, float) and math.isnan(v) else v)
-               for k, v in metrics.items()}
-    for e, (_, _, _, e_d) in zip(elements, elems, strict=True):  # an element's own columns
-        if hasattr(e, "columns"):
-            metrics.update(e.columns(e_d))
-    if law is not None and not diverged:
-        metrics.update(controller.final_metrics(w))
-    metrics.update({"diverged": bool(diverged), "divergence_reason": reason,
-                    "divergence_time_s": float(t_div) if diverged else None,
-                    "t_reached": t_reached})
-    return MujocoRun(np.array(ts), np.array(xs), np.array(us), diverged, t_div, reason,
-                     metrics)
+    return MujocoRun(np.array(ts), np.array(xs), np.array(us), loop.diverged, loop.t_div,
+                     loop.reason, loop.metrics())
+
+
+class _MujocoLoop:
+    """The parts of :func:`simulate_mujoco` around the MuJoCo step: the sensor, the gating
+    element, the controller's held law, the elements and the observers, each through its
+    own compiled hooks, in the kernel's order."""
+
+    def __init__(self, params, dt, n_steps, controller, u, sensor, elements, observers,
+                 stop_on_settle):
+        from ..observers.standard import ObserverContext, default_observers
+
+        self.dt, self.n_steps, self.u = dt, n_steps, u
+        self.law = self.controller = None
+        if controller is not None:
+            from ..controllers.wrapped import unwrap
+
+            controller, own = unwrap(controller)
+            elements = tuple(own) + tuple(elements)
+        self.elements = tuple(elements)
+        self.elems = []
+        for e in self.elements:
+            if e.n_continuous:
+                raise ConfigError(f"simulate_mujoco: element {type(e).__name__} has continuous "
+                                  f"state, which the MuJoCo loop does not integrate")
+            self.elems.append((e.hooks["sample"], e.hooks["apply"],
+                               np.asarray(e.packed(dt=dt), float),
+                               np.array(e.initial_discrete(), float)))
+        gates = [i for i, e in enumerate(self.elements) if getattr(e, "gates_controller", False)]
+        self.gate = gates[0] if gates else None
+        self.wrap = (int(getattr(self.elements[self.gate], "wraps_angle", -1))
+                     if self.gate is not None else -1)
+        self.sensor = sensor
+        if sensor is not None:
+            if controller is None:
+                raise ConfigError("sensor: a sensor needs a controller (it feeds the controller)")
+            self.measure = sensor.hooks["measure"]
+            self.s_p = np.asarray(sensor.packed(dt=dt, n_states=4), float)
+            self.s_d = np.array(sensor.initial_discrete(n_states=4), float)
+        self.w = None
+        if controller is not None:
+            from ..controllers.base import HeldLaw
+
+            self.controller, self.law = controller, HeldLaw(controller)
+            self.nf_p = controller.normal_form.packed()
+            self.w = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
+            self.in_domain = controller.normal_form.hooks["in_domain"]
+        model = plant_for(params)
+        self.obs = tuple(observers) if observers is not None else default_observers(
+            stop_on_settle=stop_on_settle)
+        self.ctx = ObserverContext(dt=dt, t_final=n_steps * dt,
+                                   state_names=tuple(model.state_names),
+                                   position_indices=tuple(model.position_indices),
+                                   periodic_indices=(self.wrap,) if self.wrap >= 0 else ())
+        self.o_hooks = [(o.hooks["start"], o.hooks["update"], np.asarray(o.packed(self.ctx), float),
+                         np.array(o.initial(self.ctx), float)) for o in self.obs]
+        self.diverged, self.t_div, self.reason, self.stopped = False, math.nan, None, False
+        self.t_reached = 0.0
+
+    def diverge(self, t: float, reason: str) -> None:
+        self.diverged, self.t_div, self.reason = True, t, reason
+
+    def _controller_view(self, k: int, t: float, x: np.ndarray):
+        """(active, x and y as the controller sees them): the sensor's reading y, the gating
+        element's decision, the caught angle wrapped as the kernel wraps it."""
+        y = x
+        if self.law is not None and self.sensor is not None:
+            self.measure(k, t, x, self.s_d, self.s_p)
+            y = self.s_d[:4].copy()
+        active = True
+        if self.gate is not None:  # the switching element decides first (as in the kernel)
+            g_sample, _, g_p, g_d = self.elems[self.gate]
+            g_sample(k, t, 0.0, x, _C_EMPTY, g_d, g_p)
+            active = g_d[0] != 0.0
+        xc, yc = x, y
+        if self.wrap >= 0 and active:  # as the kernel: the controller sees the angle wrapped
+            xc, yc = x.copy(), y.copy()
+            xc[self.wrap], yc[self.wrap] = wrap_pi(x[self.wrap]), wrap_pi(y[self.wrap])
+        return active, xc, yc
+
+    def input(self, k: int, t: float, x: np.ndarray):
+        """(u, u_cmd, flag, active, y seen, law's w') at step k, or None where the state left
+        the normal form's domain (the run's end)."""
+        active, xc, yc = self._controller_view(k, t, x)
+        law, k1 = self.law, None
+        if law is not None and active and not (self.in_domain(xc, self.nf_p)
+                                               and self.in_domain(yc, self.nf_p)):
+            self.diverge(t, "left the normal form's domain")
+            return None
+        if law is not None and active:
+            uk, k1 = law(t, yc, self.w)
+        elif law is not None:  # the controller rests: u_cmd = 0, its state held
+            uk, k1 = 0.0, np.zeros_like(self.w)
+        elif self.u is not None:
+            uk = float(self.u(t))
+        else:
+            uk = 0.0
+        u_cmd, flag = float(uk), 0.0
+        for i, (sample, apply, e_p, e_d) in enumerate(self.elems):
+            if i != self.gate:
+                sample(k, t, uk, x, _C_EMPTY, e_d, e_p)
+            uk, f = apply(t, uk, x, _C_EMPTY, e_d, e_p, _C_EMPTY)
+            flag = max(flag, f)
+        return uk, u_cmd, flag, active, yc, k1
+
+    def observe(self, k, t, x, uk, u_cmd, flag) -> None:
+        """The observers on [x, w] (start at k = 0, update after): as the kernel's."""
+        X = np.concatenate([x, self.w]) if self.law is not None else x.copy()
+        self.t_reached = t
+        if k == 0:
+            for start, _, o_p, acc in self.o_hooks:
+                start(acc, o_p, 0.0, X, float(uk), u_cmd, flag)
+        else:
+            for _, update, o_p, acc in self.o_hooks:
+                if update(acc, o_p, t, self.dt, X, float(uk), u_cmd, flag):
+                    self.stopped = True
+
+    def metrics(self) -> dict:
+        """The observers', the elements' and the controller's columns, and how it ended."""
+        from ..simulation.simulate import RunInfo
+
+        info = RunInfo(dt=self.dt, t_end=self.n_steps * self.dt, t_reached=self.t_reached,
+                       diverged=self.diverged, stopped_early=self.stopped,
+                       state_names=self.ctx.state_names,
+                       position_indices=self.ctx.position_indices)
+        metrics = {}
+        for o, (_, _, _, acc) in zip(self.obs, self.o_hooks, strict=True):
+            metrics.update(o.columns(acc, info))
+        metrics = {k: (None if isinstance(v, float) and math.isnan(v) else v)
+                   for k, v in metrics.items()}
+        for e, (_, _, _, e_d) in zip(self.elements, self.elems, strict=True):
+            if hasattr(e, "columns"):  # an element's own columns
+                metrics.update(e.columns(e_d))
+        if self.law is not None and not self.diverged:
+            metrics.update(self.controller.final_metrics(self.w))
+        metrics.update({"diverged": bool(self.diverged), "divergence_reason": self.reason,
+                        "divergence_time_s": float(self.t_div) if self.diverged else None,
+                        "t_reached": self.t_reached})
+        return metrics
+
+
+_C_EMPTY = np.zeros(0)  # the elements' continuous state: none in the MuJoCo loop

@@ -199,7 +199,7 @@ def lane_ops(width: int) -> dict:
     return _OPS[width]
 
 
-def _build_ops(W: int) -> dict:  # noqa: C901 - one table of small intrinsics
+def _build_ops(W: int) -> dict:  # noqa: C901, PLR0915 (one table of small intrinsics)
     vty = LaneVec(W)
     mty = LaneMask(W)
     dbl = ir.DoubleType()
@@ -416,8 +416,6 @@ def _build_ops(W: int) -> dict:  # noqa: C901 - one table of small intrinsics
     iw = ir.IntType(W)
     mask_reduce("any", lambda b, v: b.icmp_unsigned("!=", v, ir.Constant(iw, 0)),
                 types.boolean)
-    mask_reduce("all", lambda b, v: b.icmp_unsigned("==", v, ir.Constant(iw, (1 << W) - 1)),
-                types.boolean)
 
     def _first(b, v):  # index of the lowest set bit; 0 for no lane
         fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(iw, [iw, ir.IntType(1)]),
@@ -579,7 +577,7 @@ def _scalar_math(W: int, ops: dict, names: list) -> dict:
     return out
 
 
-def _composite(W: int, ops: dict) -> dict:
+def _composite(W: int, ops: dict) -> dict:  # noqa: C901 (one table of composite operations)
     """Operations written in terms of the intrinsics: uniform values, gathers and scatters,
     floor division and modulo."""
     V_bits, V_lane, V_insert, V_bc = ops["bits"], ops["lane"], ops["insert"], ops["bc"]

@@ -90,7 +90,7 @@ def python_ops(W: int, count: OpCount) -> dict:
         "tofloat": lambda m: mb(m).astype(np.float64), "tomask": lambda a: bc(a) != 0.0,
         "lane": lambda a, i: float(a[i]), "mlane": lambda m, i: bool(mb(m)[i]),
         "insert": _insert, "minsert": _insert,
-        "any": lambda m: bool(np.any(mb(m))), "all": lambda m: bool(np.all(mb(m))),
+        "any": lambda m: bool(np.any(mb(m))),
         "load": lambda arr, i: arr[int(i)].copy(),
         "mstore": _mstore,
         "loadi": _loadi, "mstorei": _mstorei,

@@ -57,7 +57,7 @@ _UNARY_MATH = {"sqrt": "sqrt", "fabs": "abs", "floor": "floor", "ceil": "ceil",
                "trunc": "trunc", "isfinite": "isfinite"}
 
 
-def join(a, b):
+def join(a, b):  # noqa: PLR0911 (one return per pair of kinds)
     """The kind of a variable assigned values of kinds a and b."""
     if a is None:
         return b
@@ -222,7 +222,7 @@ class LaneModule:
         return name
 
 
-class _Lowering:  # noqa: PLR0904 - one method per construct
+class _Lowering:  # noqa: PLR0904 (one method per construct)
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
                  lname: str, qualname: str, force_ret=None):
         self.mod = mod
@@ -324,7 +324,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         for st in body:
             self._infer_stmt(st, depth)
 
-    def _infer_stmt(self, st, depth):  # noqa: C901
+    def _infer_stmt(self, st, depth):  # noqa: C901, PLR0912 (one branch per construct of the supported table)
         if isinstance(st, ast.Assign):
             if len(st.targets) != 1:
                 raise Unsupported(f"{self.qualname}: chained assignment")
@@ -382,7 +382,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
                 and it.func.id not in self.kinds and 1 <= len(it.args) <= 3):
             raise Unsupported(f"{self.qualname}: a for loop other than over range()")
 
-    def kind(self, node):  # noqa: C901, PLR0911, PLR0912
+    def kind(self, node):  # noqa: C901, PLR0911, PLR0912 (one branch per construct of the supported table)
         """The kind of an expression (no code)."""
         if isinstance(node, ast.Constant):
             return "none" if node.value is None else self._global_kind(node.value)
@@ -492,7 +492,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
                 return ("hook", obj)
         raise Unsupported(f"{self.qualname}: call of {ast.dump(f)}")
 
-    def _call_kind(self, node):  # noqa: PLR0911
+    def _call_kind(self, node):  # noqa: PLR0911 (one branch per construct of the supported table)
         what, obj = self._callee(node)
         ks = [self.kind(a) for a in node.args]
         if what == "math":
@@ -593,7 +593,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         self.emit(f"{name} = V_mand({cm}, _act)", ind)
         return name
 
-    def stmt(self, st, ind, cm, depth):  # noqa: C901, PLR0912
+    def stmt(self, st, ind, cm, depth):  # noqa: C901, PLR0911, PLR0912, PLR0915 (one branch per construct of the supported table)
         if isinstance(st, ast.Assign):
             t = st.targets[0]
             if isinstance(t, ast.Subscript):
@@ -700,7 +700,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
         else:
             self.emit(f"_act = V_mandnot(_act, {cm})", ind)
 
-    def coerce(self, code, have, want, ind, cm="_act"):
+    def coerce(self, code, have, want, ind, cm="_act"):  # noqa: PLR0911 (one return per conversion)
         """code of kind ``have`` as a value of kind ``want``."""
         if have == want or want == "a":
             return code
@@ -762,7 +762,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
             return f"int(V_uni({code}, {cm}, _nu))"
         raise Unsupported(f"{self.qualname}: bound of kind {k}")
 
-    def expr(self, node, ind, cm):  # noqa: C901, PLR0911, PLR0912
+    def expr(self, node, ind, cm):  # noqa: C901, PLR0911, PLR0912 (one branch per construct of the supported table)
         """(code, kind) of an expression; may emit statements before it."""
         k = self.kind(node)
         if isinstance(node, ast.Constant):
@@ -847,7 +847,7 @@ class _Lowering:  # noqa: PLR0904 - one method per construct
             return self.call(node, k, ind, cm)
         raise Unsupported(f"{self.qualname}: {type(node).__name__}")
 
-    def call(self, node, k, ind, cm):  # noqa: C901, PLR0911
+    def call(self, node, k, ind, cm):  # noqa: C901, PLR0911 (one branch per construct of the supported table)
         what, obj = self._callee(node)
         args = [self.expr(a, ind, cm) for a in node.args]
         if what == "math":
