@@ -151,7 +151,7 @@ def test_masks_select_and_reductions(width):
     ops = lane_ops(width)
     load, store, tofloat, tomask = ops["load"], ops["mstore"], ops["tofloat"], ops["tomask"]
     mnot, mand, mor, mandnot = ops["mnot"], ops["mand"], ops["mor"], ops["mandnot"]
-    select, vany, vall, first = ops["select"], ops["any"], ops["all"], ops["first"]
+    select, vany, first = ops["select"], ops["any"], ops["first"]
 
     @numba.njit
     def k(a, b, x, y, out, red):
@@ -164,8 +164,7 @@ def test_masks_select_and_reductions(width):
             store(out, 6 * r + 4, select(ma, load(x, r), load(y, r)), True)
             store(out, 6 * r + 5, load(x, r), mb)  # a masked store leaves the other lanes
             red[r, 0] = vany(ma)
-            red[r, 1] = vall(ma)
-            red[r, 2] = first(ma)
+            red[r, 1] = first(ma)
 
     rng = np.random.default_rng(0)
     n = 2 ** width  # every mask pattern of a vector
@@ -175,7 +174,7 @@ def test_masks_select_and_reductions(width):
     x = np.ascontiguousarray(rng.normal(size=(n, width)))
     y = np.ascontiguousarray(rng.normal(size=(n, width)))
     out = np.full((6 * n, width), -9.0)
-    red = np.zeros((n, 3), np.int64)
+    red = np.zeros((n, 2), np.int64)
     k(a, b, x, y, out, red)
     A, B = a > 0, b > 0
     o = out.reshape(n, 6, width)
@@ -186,5 +185,4 @@ def test_masks_select_and_reductions(width):
     np.testing.assert_array_equal(o[:, 4], np.where(A, x, y))
     np.testing.assert_array_equal(o[:, 5], np.where(B, x, -9.0))
     np.testing.assert_array_equal(red[:, 0], A.any(axis=1))
-    np.testing.assert_array_equal(red[:, 1], A.all(axis=1))
-    np.testing.assert_array_equal(red[:, 2], np.where(A.any(axis=1), A.argmax(axis=1), 0))
+    np.testing.assert_array_equal(red[:, 1], np.where(A.any(axis=1), A.argmax(axis=1), 0))

@@ -129,3 +129,81 @@ def test_a_masked_call_leaves_the_inactive_lanes_alone(width):
     run(x, y, m, out, np.zeros(1))
     want = np.where(m > 0, np.vectorize(early_returns)(x, y), -99.0)
     np.testing.assert_allclose(out, want, rtol=1e-15, atol=1e-15)
+
+
+# --- loop bounds that differ between lanes, and the fallbacks ------------------------------------
+@hook
+def varying_bound(x, y):
+    s = 0.0
+    for k in range(int(y)):  # y differs between runs: the bound is the first lane's
+        s += x * (k + 1)
+    return s
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+def test_a_loop_bound_that_differs_between_lanes_flags_the_block(width):
+    """A bound read from a varying value takes the first lane's value: right when every
+    lane agrees (the flag stays 0), flagged for the scalar path when one differs."""
+    mod = LaneModule(width)
+    name, _ = mod.function(varying_bound, ("v", "v"))
+    run = _lane_runner(width, mod.globals[name])
+    x = np.ascontiguousarray(np.linspace(-1.0, 1.0, 3 * width).reshape(3, width))
+    same = np.full_like(x, 3.0)
+    out, nu = np.full_like(x, np.nan), np.zeros(1)
+    run(x, same, out, nu)
+    assert nu[0] == 0.0
+    np.testing.assert_allclose(out, np.vectorize(varying_bound)(x, same), rtol=1e-15)
+    differ = same.copy()
+    differ[1, width - 1] = 5.0  # one lane of one row wants two more iterations
+    out, nu = np.full_like(x, np.nan), np.zeros(1)
+    run(x, differ, out, nu)
+    assert nu[0] != 0.0  # the block must run again on the scalar path
+    np.testing.assert_allclose(out[0], np.vectorize(varying_bound)(x[0], differ[0]),
+                               rtol=1e-15)  # rows whose lanes agree are right regardless
+
+
+@hook
+def while_varying(x, y):
+    n = 0.0
+    while x < y:  # a while on a varying condition: not rewritten
+        x = x + 0.75
+        n += 1.0
+    return n
+
+
+@hook
+def bit_and(x, y):
+    return float(int(abs(x) * 8.0) & 5) + y  # integer bit operations: not rewritten
+
+
+@hook
+def calls_while(x, y):
+    return while_varying(x, y) * 2.0 - x
+
+
+@hook
+def calls_bits(x, y):
+    return bit_and(x, y) + math.exp(-x * x)
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+@pytest.mark.parametrize("callee, caller, construct", [
+    (while_varying, calls_while, "while on a varying condition"),
+    (bit_and, calls_bits, "operator BitAnd"),
+], ids=["while", "bit-and"])
+def test_each_fallback_runs_lane_by_lane_and_is_named(width, callee, caller, construct):
+    """A hook the vectorizer cannot rewrite is refused by name on its own, and called from a
+    vectorized hook it runs lane by lane on each run's column, with the scalar result."""
+    from underact.simulation.vectorize import Unsupported
+
+    with pytest.raises(Unsupported, match=construct):
+        LaneModule(width).function(callee, ("v", "v"))
+    mod = LaneModule(width)
+    name, _ = mod.function(caller, ("v", "v"))
+    assert len(mod.fallbacks) == 1 and construct in mod.fallbacks[0]
+    assert callee.py_func.__name__ in mod.fallbacks[0]
+    x, y = _inputs(width)
+    out, nu = np.full_like(x, np.nan), np.zeros(1)
+    _lane_runner(width, mod.globals[name])(x, y, out, nu)
+    np.testing.assert_allclose(out, np.vectorize(caller)(x, y), rtol=1e-15, atol=1e-15)
+    assert nu[0] == 0.0

@@ -43,7 +43,7 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError
-from ..parts import FASTMATH_SOURCE
+from ..parts import FASTMATH_SOURCE, STATUS_DOMAIN, STATUS_NONFINITE, STATUS_STOPPED
 from .cache import cache_dir, evict, hook_digest, hook_module, reach_digest, touch
 
 __all__ = ["KernelSpec", "build_kernel", "cache_dir", "META_STATUS", "META_DIV_TIME",
@@ -225,7 +225,7 @@ def run_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, out_t, out_X, out
     if k_start == 0:
         u_cmd, u, flag, st = rhs(0, 0.0, X, k1, LAY, True, {views})
         if st == 0 and not is_finite(u):
-            st = 2
+            st = {NONFINITE}
         out_t[0] = 0.0
         for j in range(nX):
             out_X[0, j] = X[j]
@@ -262,12 +262,12 @@ def run_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, out_t, out_X, out
                 v = X[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
                 tmp[j] = v
                 if not is_finite(v):
-                    st = 2
+                    st = {NONFINITE}
 {ctrl_check}
         if st == 0:
             u_cmd, u, flag, st = rhs(k + 1, t_new, tmp, k1, LAY, True, {views})
             if st == 0 and not is_finite(u):
-                st = 2
+                st = {NONFINITE}
         if st != 0:
             meta[{STATUS}] = st
             meta[{DIV_TIME}] = t_new
@@ -292,7 +292,7 @@ def run_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, out_t, out_X, out
             out_u[n_saved] = u
             n_saved += 1
         if stop:
-            meta[{STATUS}] = 4
+            meta[{STATUS}] = {STOPPED}
             meta[{STEPS}] = k + 1
             meta[{N_SAVED}] = n_saved
             return
@@ -408,13 +408,13 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
             """The domain check of state ``src``; with a wrapped angle on its copy in yv."""
             if spec.wrap < 0:
                 return [f"{ind}if not NF_IN_DOMAIN({src}, pnf):",
-                        f"{ind}    return 0.0, 0.0, 0.0, 1"]
+                        f"{ind}    return 0.0, 0.0, 0.0, {STATUS_DOMAIN}"]
             iw = int(spec.wrap)
             return [f"{ind}for j in range(yv.shape[0]):",
                     f"{ind}    yv[j] = {src}[j]",
                     f"{ind}yv[{iw}] = WRAP_PI({src}[{iw}])",
                     f"{ind}if not NF_IN_DOMAIN(yv, pnf):",
-                    f"{ind}    return 0.0, 0.0, 0.0, 1"]
+                    f"{ind}    return 0.0, 0.0, 0.0, {STATUS_DOMAIN}"]
 
         # the true state, then the measured one; yv ends as the controller's (wrapped) view
         body += in_domain("x") + (in_domain("y") if spec.sensors else [])
@@ -462,7 +462,7 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
         obs_start="\n".join(obs_start) or "        pass",
         obs_update="\n".join(obs_update) or "        pass", ctrl_check=ctrl_check,
         STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS, N_SAVED=META_N_SAVED,
-        U_PREV=META_U_PREV)
+        U_PREV=META_U_PREV, NONFINITE=STATUS_NONFINITE, STOPPED=STATUS_STOPPED)
     return src, s
 
 
@@ -588,7 +588,7 @@ def lanes_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
         return
     if k_start == 0:
         u_cmd, u, flag, st = {rhs}(0, 0.0, X, k1, LAY, True, {views}, alive, NU)
-        st = V_select(V_mand(V_eq(st, 0.0), V_mnot(V_isfinite(u))), 2.0, st)
+        st = V_select(V_mand(V_eq(st, 0.0), V_mnot(V_isfinite(u))), {NONFINITE}, st)
         for l in range(nb):
             if V_mlane(alive, l):
                 b = b0 + l
@@ -639,12 +639,12 @@ def lanes_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
                                                        V_add(V_mul(2.0, V_load(k3, j)), V_load(k4, j)))))
             V_mstore(tmp, j, v, full)
             bad = V_mor(bad, V_mnot(V_isfinite(v)))
-        st = V_select(V_mand(V_eq(st, 0.0), bad), 2.0, st)
+        st = V_select(V_mand(V_eq(st, 0.0), bad), {NONFINITE}, st)
 {ctrl_check}
         live = V_mand(alive, V_eq(st, 0.0))
         u_cmd, u, flag, s1 = {rhs}(k + 1, t_new, tmp, k1, LAY, True, {views}, live, NU)
         st = V_select(V_eq(st, 0.0), s1, st)
-        st = V_select(V_mand(V_eq(st, 0.0), V_mnot(V_isfinite(u))), 2.0, st)
+        st = V_select(V_mand(V_eq(st, 0.0), V_mnot(V_isfinite(u))), {NONFINITE}, st)
         failed = V_mand(alive, V_ne(st, 0.0))
         if V_any(failed):
             for l in range(nb):
@@ -683,7 +683,7 @@ def lanes_one(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
         if V_any(stop):
             for l in range(nb):
                 if V_mlane(stop, l):
-                    META[b0 + l, {STATUS}] = 4.0
+                    META[b0 + l, {STATUS}] = {STOPPED}
                     META[b0 + l, {STEPS}] = k + 1
                     META[b0 + l, {U_PREV}] = V_lane(uprev, l)
             alive = V_mandnot(alive, stop)
@@ -737,7 +737,7 @@ def _lane_source(spec: KernelSpec, width: int):
     """The lane module's source and globals for a combination (see vectorize.py)."""
     import ast
 
-    from .vectorize import LaneModule
+    from .vectorize import Kind, LaneModule
 
     src, s = generate_source(spec)
     hooks = spec.hook_functions()
@@ -760,9 +760,10 @@ def _lane_source(spec: KernelSpec, width: int):
     exec(compile(shim, "<underact lane shims>", "exec"), ns)
     mod = LaneModule(width)
     view_names = [a.arg for a in rhs_def.args.args[6:]]
-    rhs_kinds = ("ui", "u", "a", "a", "ua", "b") + ("a",) * len(view_names)
+    rhs_kinds = (Kind.UI, Kind.U, Kind.A, Kind.A, Kind.UA, Kind.B) + (Kind.A,) * len(view_names)
     rhs_name, _ = mod.function(ns["rhs"], rhs_kinds, source=ast.unparse(rhs_def),
-                               globals_=ns, name="rhs_L", returns=("t", "v", "v", "v", "v"))
+                               globals_=ns, name="rhs_L",
+                               returns=(Kind.TUPLE, Kind.V, Kind.V, Kind.V, Kind.V))
 
     def shim_fn(name, kinds, returns):
         f = ns[name]
@@ -773,14 +774,15 @@ def _lane_source(spec: KernelSpec, width: int):
 
     ctrl_check = ""
     if spec.controller is not None:
-        chk = shim_fn("ctrl_check", ("a", "a"), "v")
+        chk = shim_fn("ctrl_check", (Kind.A, Kind.A), Kind.V)
         ctrl_check = (f"        live = V_mand(alive, V_eq(st, 0.0))\n"
                       f"        sc_ = {chk}(tmp[LAY[{s.x_end}]:LAY[{s.w_end}]], pc, live, NU)\n"
                       f"        st = V_select(V_eq(st, 0.0), sc_, st)")
     obs_start, obs_update = [], []
     for i in range(n_o):
-        f0 = shim_fn(f"obs_start_{i}", ("a", "a", "u", "a", "v", "v", "v"), None)
-        f1 = shim_fn(f"obs_update_{i}", ("a", "a", "u", "u", "a", "v", "v", "v"), "m")
+        a_, u_, v_ = Kind.A, Kind.U, Kind.V
+        f0 = shim_fn(f"obs_start_{i}", (a_, a_, u_, a_, v_, v_, v_), None)
+        f1 = shim_fn(f"obs_update_{i}", (a_, a_, u_, u_, a_, v_, v_, v_), Kind.M)
         obs_start.append(f"        {f0}(acc{i}, po{i}, 0.0, X, u, u_cmd, flag, alive, NU)")
         obs_update.append(f"        stop = V_mor(stop, {f1}(acc{i}, po{i}, t_new, dt, X, u, "
                           f"u_cmd, flag, alive, NU))")
@@ -795,7 +797,8 @@ def _lane_source(spec: KernelSpec, width: int):
         obs_start="\n".join(obs_start) or "        pass",
         obs_update="\n".join(obs_update) or "        pass", ctrl_check=ctrl_check,
         n_view=s.n_view, STATUS=META_STATUS, DIV_TIME=META_DIV_TIME, STEPS=META_STEPS,
-        N_SAVED=META_N_SAVED, U_PREV=META_U_PREV)
+        N_SAVED=META_N_SAVED, U_PREV=META_U_PREV, NONFINITE=float(STATUS_NONFINITE),
+        STOPPED=float(STATUS_STOPPED))
     return head, run, mod, s
 
 

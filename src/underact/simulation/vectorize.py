@@ -20,6 +20,35 @@ hook's Python source and writes a *lane version* of it (SPMD on SIMD, as ISPC do
 What the vectorizer cannot rewrite (integer bit operations, ``while`` on a varying
 condition, ...) is not an error: that call runs lane by lane, calling the scalar hook on
 each run's column, inside the vector code. :attr:`LaneModule.fallbacks` lists them.
+The kinds are the :class:`Kind` enumeration.
+
+Supported constructs (anything else raises :class:`Unsupported`, and that hook's calls run
+lane by lane):
+
+=====================================  ==============================================
+construct                              in the lane version
+=====================================  ==============================================
+``x = e``, ``a, b = f(...)``,          a variable's kind is the join of every value it
+``x += e``                             is assigned (a tuple unpacks a tuple kind)
+``arr[i] = e``                         a store into a lane array (masked in a branch)
+``if c:`` ... ``else:``                uniform c: a branch; varying c: both sides under
+                                       masks, a side no lane takes skipped
+``return e``                           anywhere; under a varying branch it saves e for
+                                       those lanes and retires them
+``for k in range(a, b, s)``            uniform bounds; a varying bound takes the first
+                                       lane's value and flags the block
+``while c:``                           uniform c only
+``break``, ``continue``                outside varying branches
+``+ - * / ** // %``, unary ``-``       on uniform and varying numbers
+``< <= > >= == !=``, ``and or not``    uniform bools or varying masks
+``a if c else b``                      a select where c varies
+``x[i]``, ``x[i:j]``, ``x.shape``      a row of a lane array, a view, its shape;
+                                       ``LAY[k]`` with a uniform k
+``math.f``, ``np.f``                   libmvec vector calls, ``isfinite``
+``abs min max int float bool``         by the kinds of their arguments
+a call of another hook                 its lane version, specialised on which
+                                       arguments vary
+=====================================  ==============================================
 """
 
 from __future__ import annotations
@@ -29,22 +58,56 @@ import inspect
 import math
 import textwrap
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from ..parts import FASTMATH_SOURCE
 from .lanes import MATH_FUNCTIONS, lane_ops
 
-__all__ = ["LaneModule", "Unsupported"]
+__all__ = ["LaneModule", "Unsupported", "Kind"]
 
 
 class Unsupported(Exception):
     """A construct the vectorizer does not rewrite (the call then runs lane by lane)."""
 
 
-# kinds: "ui" uniform int, "u" uniform number, "b" uniform bool, "i" varying int (in a float
-# vector), "v" varying float, "m" varying mask, "a" lane array, "ua" uniform int array (LAY),
-# "shape" an array's shape, "none", ("t", kinds...) a tuple
-UNIFORM = {"ui", "u", "b"}
-VARYING = {"i", "v", "m"}
+class Kind(StrEnum):
+    """What a value is in the lane version of a hook: the kind inference's lattice.
+
+    ======  ====================================================================
+    kind    value
+    ======  ====================================================================
+    UI      a uniform int (the same in every run of the block: loop counters, offsets)
+    U       a uniform number (``t``, literals, a uniform parameter)
+    B       a uniform bool
+    I       a varying int (one per run, held in a float vector)
+    V       a varying float (a ``LaneVec``)
+    M       a varying mask (a ``LaneMask``)
+    A       a lane array, ``(entries, W)``
+    UA      a uniform int array (the layout ``LAY``)
+    SHAPE   an array's shape
+    NONE    no value
+    TUPLE   the tag of a tuple kind, ``(Kind.TUPLE, kind, ...)``
+    ======  ====================================================================
+
+    A ``StrEnum``: each kind equals its one- or two-letter string, the form the kernel
+    factory and the generated names have always used.
+    """
+
+    UI = "ui"
+    U = "u"
+    B = "b"
+    I = "i"  # noqa: E741 (the kind's letter)
+    V = "v"
+    M = "m"
+    A = "a"
+    UA = "ua"
+    SHAPE = "shape"
+    NONE = "none"
+    TUPLE = "t"
+
+
+UNIFORM = {Kind.UI, Kind.U, Kind.B}
+VARYING = {Kind.I, Kind.V, Kind.M}
 
 _BIN = {ast.Add: ("+", "add"), ast.Sub: ("-", "sub"), ast.Mult: ("*", "mul"),
         ast.Div: ("/", "div"), ast.Pow: ("**", "pow"), ast.FloorDiv: ("//", "floordiv"),
@@ -65,24 +128,24 @@ def join(a, b):  # noqa: PLR0911 (one return per pair of kinds)
         return a
     if isinstance(a, tuple) or isinstance(b, tuple):
         if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
-            return ("t",) + tuple(join(x, y) for x, y in zip(a[1:], b[1:], strict=True))
+            return (Kind.TUPLE,) + tuple(join(x, y) for x, y in zip(a[1:], b[1:], strict=True))
         raise Unsupported(f"a variable holds both {a} and {b}")
     pair = {a, b}
-    if pair <= {"ui", "u"}:
-        return "u"
-    if pair <= {"ui", "i"}:
-        return "i"
-    if pair <= {"ui", "u", "i", "v"}:
-        return "v"
-    if pair <= {"b", "m"}:
-        return "m"
+    if pair <= {Kind.UI, Kind.U}:
+        return Kind.U
+    if pair <= {Kind.UI, Kind.I}:
+        return Kind.I
+    if pair <= {Kind.UI, Kind.U, Kind.I, Kind.V}:
+        return Kind.V
+    if pair <= {Kind.B, Kind.M}:
+        return Kind.M
     raise Unsupported(f"a variable holds both {a} and {b}")
 
 
 def varying(k):
     """The kind of a value of kind k once it differs between lanes."""
-    return {"ui": "i", "u": "v", "b": "m"}.get(k, k) if not isinstance(k, tuple) else \
-        ("t",) + tuple(varying(x) for x in k[1:])
+    return {Kind.UI: Kind.I, Kind.U: Kind.V, Kind.B: Kind.M}.get(k, k) if not isinstance(k, tuple) else \
+        (Kind.TUPLE,) + tuple(varying(x) for x in k[1:])
 
 
 def is_varying(k) -> bool:
@@ -120,10 +183,17 @@ def _shared(width: int) -> _Shared:
     return _SHARED[width]
 
 
+def _plain(k):
+    """A kind (or a tuple of kinds) as plain strings: what names are digested from."""
+    if isinstance(k, tuple):
+        return tuple(_plain(x) for x in k)
+    return str(k) if isinstance(k, Kind) else k
+
+
 def _digest(*parts) -> str:
     import hashlib
 
-    return hashlib.sha256("\x00".join(map(str, parts)).encode()).hexdigest()[:12]
+    return hashlib.sha256("\x00".join(str(_plain(p)) for p in parts).encode()).hexdigest()[:12]
 
 
 @dataclass
@@ -276,9 +346,9 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         """Fixed point of variable kinds over the function (flow-insensitive)."""
         self._find_uniform_needs(self.fdef.body)
         for name in self.params:
-            if name in self.needs_uniform and self.kinds[name] in ("i", "v"):
+            if name in self.needs_uniform and self.kinds[name] in (Kind.I, Kind.V):
                 self.entry_uniform.append(name)
-                self.kinds[name] = "ui" if self.kinds[name] == "i" else "u"
+                self.kinds[name] = Kind.UI if self.kinds[name] == Kind.I else Kind.U
         self.assigned = {n.id for n in ast.walk(self.fdef) if isinstance(n, ast.Name)
                          and isinstance(n.ctx, ast.Store)}
         self.inferring = True
@@ -305,18 +375,18 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                             self.needs_uniform.add(n.id)
 
     def assign_kind(self, name, k, depth):
-        if name in self.params and self.kinds[name] == "a":
-            if k != "a":
+        if name in self.params and self.kinds[name] == Kind.A:
+            if k != Kind.A:
                 raise Unsupported(f"{self.qualname}: array argument {name} rebound")
             return
-        if name in self.needs_uniform and k in ("i", "v"):
+        if name in self.needs_uniform and k in (Kind.I, Kind.V):
             if depth > 0:
                 raise Unsupported(f"{self.qualname}: bound {name} assigned under a varying "
                                   f"branch")
-            k = "ui" if k == "i" else "u"
+            k = Kind.UI if k == Kind.I else Kind.U
         elif depth > 0 and not isinstance(k, tuple) and k in UNIFORM:
             k = varying(k)
-        if depth > 0 and k == "a":
+        if depth > 0 and k == Kind.A:
             raise Unsupported(f"{self.qualname}: an array view chosen under a varying branch")
         self.kinds[name] = join(self.kinds.get(name), k)
 
@@ -353,17 +423,17 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
             self._infer_block(st.orelse, d)
         elif isinstance(st, ast.For):
             self._check_range(st)
-            self.kinds[st.target.id] = "ui"
+            self.kinds[st.target.id] = Kind.UI
             self._infer_block(st.body, depth)
         elif isinstance(st, ast.While):
             if is_varying(self.kind(st.test)):
                 raise Unsupported(f"{self.qualname}: while on a varying condition")
             self._infer_block(st.body, depth)
         elif isinstance(st, ast.Return):
-            k = "none" if st.value is None else self.kind(st.value)
+            k = Kind.NONE if st.value is None else self.kind(st.value)
             if depth > 0:
                 k = varying(k)
-            if k == "a":
+            if k == Kind.A:
                 raise Unsupported(f"{self.qualname}: returns an array")
             self.ret = join(self.ret, k)
         elif isinstance(st, (ast.Expr, ast.Pass, ast.Break, ast.Continue)):
@@ -385,34 +455,34 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
     def kind(self, node):  # noqa: C901, PLR0911, PLR0912 (one branch per construct of the supported table)
         """The kind of an expression (no code)."""
         if isinstance(node, ast.Constant):
-            return "none" if node.value is None else self._global_kind(node.value)
+            return Kind.NONE if node.value is None else self._global_kind(node.value)
         if isinstance(node, ast.Name):
             if node.id in self.kinds:
                 return self.kinds[node.id]
             if self.inferring and node.id in self.assigned:
-                return "ui"  # not assigned yet in this pass
+                return Kind.UI  # not assigned yet in this pass
             return self._global_kind(self.glob(node.id))
         if isinstance(node, ast.Attribute):
             if isinstance(node.value, ast.Name) and node.value.id in self.kinds:
-                if self.kinds[node.value.id] == "a" and node.attr == "shape":
-                    return "shape"
+                if self.kinds[node.value.id] == Kind.A and node.attr == Kind.SHAPE:
+                    return Kind.SHAPE
                 raise Unsupported(f"{self.qualname}: attribute {node.attr} of a local")
             return self._global_kind(self.const_of(node))
         if isinstance(node, ast.Subscript):
             vk = self.kind(node.value)
             if isinstance(node.slice, ast.Slice):
-                if vk != "a" or node.slice.step is not None:
+                if vk != Kind.A or node.slice.step is not None:
                     raise Unsupported(f"{self.qualname}: slice of {vk}")
-                return "a"
+                return Kind.A
             ik = self.kind(node.slice)
-            if vk == "a":
+            if vk == Kind.A:
                 if ik not in UNIFORM | VARYING:
                     raise Unsupported(f"{self.qualname}: index of kind {ik}")
-                return "v"
-            if vk in ("shape", "ua"):
+                return Kind.V
+            if vk in (Kind.SHAPE, Kind.UA):
                 if ik not in UNIFORM:
                     raise Unsupported(f"{self.qualname}: varying index into {vk}")
-                return "ui"
+                return Kind.UI
             if isinstance(vk, tuple) and _is_int_const(node.slice):
                 return vk[1 + node.slice.value]
             raise Unsupported(f"{self.qualname}: subscript of {vk}")
@@ -422,19 +492,19 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                 raise Unsupported(f"{self.qualname}: operator {op.__name__}")
             a, b = self.kind(node.left), self.kind(node.right)
             for k in (a, b):
-                if k not in UNIFORM | {"i", "v"}:
+                if k not in UNIFORM | {Kind.I, Kind.V}:
                     raise Unsupported(f"{self.qualname}: arithmetic on {k}")
             if a in UNIFORM and b in UNIFORM:
-                return "ui" if a == b == "ui" and op not in (ast.Div, ast.Pow) else "u"
-            ints = {a, b} <= {"ui", "i"} and op in (ast.Add, ast.Sub, ast.Mult, ast.FloorDiv,
+                return Kind.UI if a == b == Kind.UI and op not in (ast.Div, ast.Pow) else Kind.U
+            ints = {a, b} <= {Kind.UI, Kind.I} and op in (ast.Add, ast.Sub, ast.Mult, ast.FloorDiv,
                                                       ast.Mod)
-            return "i" if ints else "v"
+            return Kind.I if ints else Kind.V
         if isinstance(node, ast.UnaryOp):
             k = self.kind(node.operand)
             if isinstance(node.op, ast.Not):
-                return "b" if k in UNIFORM else "m"
+                return Kind.B if k in UNIFORM else Kind.M
             if isinstance(node.op, (ast.USub, ast.UAdd)):
-                if k not in UNIFORM | {"i", "v"}:
+                if k not in UNIFORM | {Kind.I, Kind.V}:
                     raise Unsupported(f"{self.qualname}: unary minus of {k}")
                 return k
             raise Unsupported(f"{self.qualname}: unary {type(node.op).__name__}")
@@ -444,18 +514,18 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                 if type(op) not in _CMP:
                     raise Unsupported(f"{self.qualname}: comparison {type(op).__name__}")
             for k in ks:
-                if k not in UNIFORM | {"i", "v"}:
+                if k not in UNIFORM | {Kind.I, Kind.V}:
                     raise Unsupported(f"{self.qualname}: comparison of {k}")
-            return "b" if all(k in UNIFORM for k in ks) else "m"
+            return Kind.B if all(k in UNIFORM for k in ks) else Kind.M
         if isinstance(node, ast.BoolOp):
             ks = [self.kind(v) for v in node.values]
-            return "b" if all(k in UNIFORM for k in ks) else "m"
+            return Kind.B if all(k in UNIFORM for k in ks) else Kind.M
         if isinstance(node, ast.IfExp):
             c = self.kind(node.test)
             k = join(self.kind(node.body), self.kind(node.orelse))
             return varying(k) if is_varying(c) else k
         if isinstance(node, ast.Tuple):
-            return ("t",) + tuple(self.kind(e) for e in node.elts)
+            return (Kind.TUPLE,) + tuple(self.kind(e) for e in node.elts)
         if isinstance(node, ast.Call):
             return self._call_kind(node)
         raise Unsupported(f"{self.qualname}: expression {type(node).__name__}")
@@ -463,11 +533,11 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
     def _global_kind(self, v):
         """The kind of a constant (a literal or a global's value)."""
         if isinstance(v, bool):
-            return "b"
+            return Kind.B
         if isinstance(v, int):
-            return "ui"
+            return Kind.UI
         if isinstance(v, float):
-            return "u"
+            return Kind.U
         raise Unsupported(f"{self.qualname}: constant of type {type(v).__name__}")
 
     def _callee(self, node):
@@ -498,19 +568,19 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         if what == "math":
             name = _NUMPY_NAMES.get(obj, obj)
             if name == "isfinite":
-                return "b" if all(k in UNIFORM for k in ks) else "m"
+                return Kind.B if all(k in UNIFORM for k in ks) else Kind.M
             if name not in MATH_FUNCTIONS and name not in _UNARY_MATH and name != "abs":
                 raise Unsupported(f"{self.qualname}: math.{obj}")
-            return "u" if all(k in UNIFORM for k in ks) else "v"
+            return Kind.U if all(k in UNIFORM for k in ks) else Kind.V
         if what == "builtin":
             if obj == "int":
-                return "ui" if ks[0] in UNIFORM else "i"
+                return Kind.UI if ks[0] in UNIFORM else Kind.I
             if obj == "bool":
-                return "b" if ks[0] in UNIFORM else "m"
+                return Kind.B if ks[0] in UNIFORM else Kind.M
             if obj == "float":
-                return "u" if ks[0] in UNIFORM else "v"
+                return Kind.U if ks[0] in UNIFORM else Kind.V
             if obj == "abs":
-                return ks[0] if ks[0] in ("ui", "i") else ("u" if ks[0] in UNIFORM else "v")
+                return ks[0] if ks[0] in (Kind.UI, Kind.I) else (Kind.U if ks[0] in UNIFORM else Kind.V)
             k = ks[0]
             for x in ks[1:]:
                 k = join(k, x)
@@ -540,24 +610,24 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         for name, k in sorted(self.kinds.items()):
             if name in self.params:
                 continue
-            if k in ("v", "i"):
+            if k in (Kind.V, Kind.I):
                 self.emit(f"{name} = V_bc(0.0)", 1)
-            elif k == "m":
+            elif k == Kind.M:
                 self.emit(f"{name} = V_mbc(False)", 1)
         for name in self.entry_uniform:  # a varying argument used as a loop or slice bound
-            conv = "int(V_uni" if self.kinds[name] == "ui" else "(V_uni"
+            conv = "int(V_uni" if self.kinds[name] == Kind.UI else "(V_uni"
             self.emit(f"{name} = {conv}({name}__in, _m, _nu))", 1)
         self.masked_returns = self._has_inner_return(self.fdef.body)
         rk = self.ret
-        if self.masked_returns and rk not in (None, "none"):
+        if self.masked_returns and rk not in (None, Kind.NONE):
             for i, k in enumerate(_flat(rk)):
                 self.emit(f"_ret{i} = {'V_mbc(False)' if k in ('m', 'b') else 'V_bc(0.0)'}", 1)
         self.emit("_act = _m", 1)
         self.block(self.fdef.body, 1, "_act", 0)
         ends_in_return = bool(self.fdef.body) and isinstance(self.fdef.body[-1], ast.Return)
-        if rk not in (None, "none") and self.masked_returns and not ends_in_return:
+        if rk not in (None, Kind.NONE) and self.masked_returns and not ends_in_return:
             self.emit(f"return {self._ret_tuple()}", 1)  # the lanes that fell off the end
-        self.ret = rk if rk is not None else "none"
+        self.ret = rk if rk is not None else Kind.NONE
         return "\n".join(self.lines), self.ret
 
     def _ret_tuple(self):
@@ -672,7 +742,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
 
     def ret_stmt(self, st, ind, cm, depth):
         rk = self.ret
-        if rk in (None, "none"):
+        if rk in (None, Kind.NONE):
             if depth == 0:
                 self.emit("return", ind)
             elif self.masked_returns:
@@ -690,7 +760,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         ks = _flat(k)
         for i, (v, vk, rki) in enumerate(zip(vals, ks, _flat(rk), strict=True)):
             v = self.coerce(v, vk, rki, ind)
-            sel = "V_mselect" if rki == "m" else "V_select"
+            sel = "V_mselect" if rki == Kind.M else "V_select"
             if rki in VARYING:
                 self.emit(f"_ret{i} = {sel}({cm}, {v}, _ret{i})", ind)
             else:
@@ -702,20 +772,20 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
 
     def coerce(self, code, have, want, ind, cm="_act"):  # noqa: PLR0911 (one return per conversion)
         """code of kind ``have`` as a value of kind ``want``."""
-        if have == want or want == "a":
+        if have == want or want == Kind.A:
             return code
         if want in UNIFORM:
-            if have in ("i", "v"):  # a bound: the first lane's value, checked
+            if have in (Kind.I, Kind.V):  # a bound: the first lane's value, checked
                 return f"{'int' if want == 'ui' else 'float'}(V_uni({code}, {cm}, _nu))"
             return code
-        if want in ("v", "i"):
-            if have == "m":
+        if want in (Kind.V, Kind.I):
+            if have == Kind.M:
                 return f"V_tofloat({code})"
-            return code if have in ("v", "i") else f"V_bc({code})"
-        if want == "m":
-            if have in ("v", "i"):
+            return code if have in (Kind.V, Kind.I) else f"V_bc({code})"
+        if want == Kind.M:
+            if have in (Kind.V, Kind.I):
                 return f"V_tomask({code})"
-            return code if have == "m" else f"V_mbc({code})"
+            return code if have == Kind.M else f"V_mbc({code})"
         if isinstance(want, tuple):
             tmp = self.fresh()
             self.emit(f"{tmp} = {code}", ind)
@@ -728,28 +798,28 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         want = self.kinds[name]
         code = self.coerce(code, k, want, ind, cm)
         if depth > 0 and want in VARYING:
-            sel = "V_mselect" if want == "m" else "V_select"
+            sel = "V_mselect" if want == Kind.M else "V_select"
             self.emit(f"{name} = {sel}({cm}, {code}, {name})", ind)
         else:
             self.emit(f"{name} = {code}", ind)
 
     def store(self, target, value, ind, cm):
         arr, ak = self.expr(target.value, ind, cm)
-        if ak != "a" or isinstance(target.slice, ast.Slice):
+        if ak != Kind.A or isinstance(target.slice, ast.Slice):
             raise Unsupported(f"{self.qualname}: store into {ak}")
         idx, ik = self.expr(target.slice, ind, cm)
         val, vk = self.expr(value, ind, cm)
-        if vk not in UNIFORM | {"i", "v"}:
-            val = self.coerce(val, vk, "v", ind)
+        if vk not in UNIFORM | {Kind.I, Kind.V}:
+            val = self.coerce(val, vk, Kind.V, ind)
         if ik in UNIFORM:
             self.emit(f"V_mstore({arr}, {idx}, {val}, {cm})", ind)
         else:
             self.emit(f"V_mstorei({arr}, {idx}, {val}, {cm})", ind)
 
     def as_mask(self, code, k):
-        if k == "m":
+        if k == Kind.M:
             return code
-        if k in ("v", "i"):
+        if k in (Kind.V, Kind.I):
             return f"V_tomask({code})"
         return f"V_mbc({code})"
 
@@ -758,7 +828,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         code, k = self.expr(node, ind, cm)
         if k in UNIFORM:
             return code
-        if k in ("i", "v"):
+        if k in (Kind.I, Kind.V):
             return f"int(V_uni({code}, {cm}, _nu))"
         raise Unsupported(f"{self.qualname}: bound of kind {k}")
 
@@ -772,7 +842,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                 return node.id, k
             return _literal(self.glob(node.id)), k
         if isinstance(node, ast.Attribute):
-            if k == "shape":
+            if k == Kind.SHAPE:
                 return f"{node.value.id}.shape", k
             return _literal(self.const_of(node)), k
         if isinstance(node, ast.Subscript):
@@ -780,12 +850,12 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
             if isinstance(node.slice, ast.Slice):
                 lo = "" if node.slice.lower is None else self.uniform(node.slice.lower, ind, cm)
                 hi = "" if node.slice.upper is None else self.uniform(node.slice.upper, ind, cm)
-                return f"{base}[{lo}:{hi}]", "a"
+                return f"{base}[{lo}:{hi}]", Kind.A
             idx, ik = self.expr(node.slice, ind, cm)
-            if bk == "a":
+            if bk == Kind.A:
                 if ik in UNIFORM:
-                    return f"V_load({base}, {idx})", "v"
-                return f"V_loadi({base}, {idx}, {cm})", "v"
+                    return f"V_load({base}, {idx})", Kind.V
+                return f"V_loadi({base}, {idx}, {cm})", Kind.V
             return f"{base}[{idx}]", k
         if isinstance(node, ast.BinOp):
             a, ak = self.expr(node.left, ind, cm)
@@ -814,7 +884,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                 sym, name = _CMP[type(op)]
                 parts.append(f"({a} {sym} {b})" if ak in UNIFORM and bk in UNIFORM
                              else f"V_{name}({a}, {b})")
-            if k == "b":
+            if k == Kind.B:
                 return "(" + " and ".join(parts) + ")", k
             out = parts[0]
             for p in parts[1:]:
@@ -822,7 +892,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
             return out, k
         if isinstance(node, ast.BoolOp):
             vals = [self.expr(v, ind, cm) for v in node.values]
-            if k == "b":
+            if k == Kind.B:
                 sep = " and " if isinstance(node.op, ast.And) else " or "
                 return "(" + sep.join(c for c, _ in vals) + ")", k
             fn = "V_mand" if isinstance(node.op, ast.And) else "V_mor"
@@ -838,7 +908,7 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
                 if is_varying(k):
                     a, b = self.coerce(a, ak, k, ind), self.coerce(b, bk, k, ind)
                 return f"({a} if {c} else {b})", k
-            sel = "V_mselect" if k == "m" else "V_select"
+            sel = "V_mselect" if k == Kind.M else "V_select"
             return f"{sel}({self.as_mask(c, ck)}, {a}, {b})", k
         if isinstance(node, ast.Tuple):
             codes = [self.expr(e, ind, cm)[0] for e in node.elts]
@@ -888,19 +958,19 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         """The scalar hook called on each active lane's column (what was not vectorized)."""
         g = self.mod.inject(disp, disp.py_func.__name__.lstrip("_") or "f")
         lane = self.fresh("_l")
-        ks = _flat(k) if k not in ("none", None) else []
+        ks = _flat(k) if k not in (Kind.NONE, None) else []
         res = [self.fresh("_r") for _ in ks]
         for r, rk in zip(res, ks, strict=True):
             self.emit(f"{r} = {'V_mbc(False)' if rk == 'm' else 'V_bc(0.0)'}", ind)
         vals = []
         for code, ak in args:
-            if ak == "a":
+            if ak == Kind.A:
                 vals.append(f"{code}[:, {lane}]")
-            elif ak == "i":
+            elif ak == Kind.I:
                 vals.append(f"int(V_lane({code}, {lane}))")
-            elif ak == "v":
+            elif ak == Kind.V:
                 vals.append(f"V_lane({code}, {lane})")
-            elif ak == "m":
+            elif ak == Kind.M:
                 vals.append(f"V_mlane({code}, {lane})")
             elif ak in UNIFORM:
                 vals.append(code)
@@ -911,12 +981,12 @@ class _Lowering:  # noqa: PLR0904 (one method per construct)
         call = f"{g}({', '.join(vals)})"
         if not ks:
             self.emit(call, ind + 2)
-            return "None", "none"
+            return "None", Kind.NONE
         s = self.fresh("_s")
         self.emit(f"{s} = {call}", ind + 2)
         for i, (r, rk) in enumerate(zip(res, ks, strict=True)):
             v = s if not isinstance(k, tuple) else f"{s}[{i}]"
-            if rk == "m":
+            if rk == Kind.M:
                 self.emit(f"{r} = V_minsert({r}, {lane}, bool({v}))", ind + 2)
             else:
                 self.emit(f"{r} = V_insert({r}, {lane}, {v})", ind + 2)
@@ -950,17 +1020,17 @@ def _scalar_return_kind(disp):
     try:
         tree = ast.parse(textwrap.dedent(inspect.getsource(disp.py_func)))
     except (OSError, TypeError):
-        return "v"
+        return Kind.V
     kinds = set()
     for n in ast.walk(tree):
         if isinstance(n, ast.Return) and n.value is not None:
             v = n.value
             if isinstance(v, ast.Tuple):
-                kinds.add(("t",) + tuple(_guess(e) for e in v.elts))
+                kinds.add((Kind.TUPLE,) + tuple(_guess(e) for e in v.elts))
             else:
                 kinds.add(_guess(v))
     if not kinds:
-        return "none"
+        return Kind.NONE
     out = None
     for k in kinds:
         out = join(out, k)
@@ -971,5 +1041,5 @@ def _guess(node):
     if isinstance(node, (ast.Compare, ast.BoolOp)) or (
             isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not)) or (
             isinstance(node, ast.Constant) and isinstance(node.value, bool)):
-        return "m"
-    return "v"
+        return Kind.M
+    return Kind.V
