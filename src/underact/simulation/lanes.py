@@ -199,266 +199,333 @@ def lane_ops(width: int) -> dict:
     return _OPS[width]
 
 
-def _build_ops(W: int) -> dict:  # noqa: C901, PLR0915 (one table of small intrinsics)
-    vty = LaneVec(W)
-    mty = LaneMask(W)
-    dbl = ir.DoubleType()
-    llv = ir.VectorType(dbl, W)
-    llm = ir.VectorType(ir.IntType(1), W)
-    support = lane_support()
-    if W not in support.widths:
-        raise ValueError(f"lanes: {W} runs per vector is not available here "
-                         f"({support.reason or 'widths ' + str(support.widths)})")
-    have = _vector_functions(W)
-    ops: dict = {}
+class _Ctx:
+    """What the code generation of every lane operation needs for vectors of W runs: the
+    numba and LLVM types, and the conversions of scalar arguments to vectors."""
 
-    def splat(builder, val, ty):
+    def __init__(self, W: int):
+        self.W = W
+        self.vty, self.mty = LaneVec(W), LaneMask(W)
+        self.dbl = ir.DoubleType()
+        self.llv = ir.VectorType(self.dbl, W)
+        self.llm = ir.VectorType(ir.IntType(1), W)
+        self.iw = ir.IntType(W)
+        self.ones = ir.Constant(self.llm, [1] * W)
+
+    def _broadcast(self, builder, vec_ty, val):
+        vec = ir.Constant(vec_ty, ir.Undefined)
+        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), 0))
+        return builder.shuffle_vector(vec, vec, ir.Constant(ir.VectorType(ir.IntType(32),
+                                                                           self.W), [0] * self.W))
+
+    def splat(self, builder, val, ty):
         """A scalar numba value of type ty as a vector of W doubles."""
         if isinstance(ty, LaneVec):
             return val
         if isinstance(ty, LaneMask):
-            return builder.uitofp(val, llv)
+            return builder.uitofp(val, self.llv)
         if isinstance(ty, types.Boolean):
-            val = builder.uitofp(val, dbl)
+            val = builder.uitofp(val, self.dbl)
         elif isinstance(ty, types.Integer):
-            val = builder.sitofp(val, dbl) if ty.signed else builder.uitofp(val, dbl)
+            val = builder.sitofp(val, self.dbl) if ty.signed else builder.uitofp(val, self.dbl)
         elif ty != types.float64:
-            val = builder.fpext(val, dbl) if ty == types.float32 else val
-        vec = ir.Constant(llv, ir.Undefined)
-        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), 0))
-        return builder.shuffle_vector(vec, vec, ir.Constant(ir.VectorType(ir.IntType(32), W),
-                                                            [0] * W))
+            val = builder.fpext(val, self.dbl) if ty == types.float32 else val
+        return self._broadcast(builder, self.llv, val)
 
-    def msplat(builder, val, ty):
+    def msplat(self, builder, val, ty):
+        """A boolean as a mask of W lanes (a mask as itself)."""
         if isinstance(ty, LaneMask):
             return val
         if not isinstance(ty, types.Boolean):
             raise TypeError(f"lane mask from {ty}")
-        vec = ir.Constant(llm, ir.Undefined)
-        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), 0))
-        return builder.shuffle_vector(vec, vec, ir.Constant(ir.VectorType(ir.IntType(32), W),
-                                                            [0] * W))
+        return self._broadcast(builder, self.llm, val)
 
-    def is_num(t):
-        return isinstance(t, (LaneVec, types.Number, types.Boolean))
-
-    def is_maskish(t):
-        return isinstance(t, (LaneMask, types.Boolean))
-
-    def binary(name, emit):
-        @intrinsic
-        def op(typingctx, a, b):
-            if not (is_num(a) and is_num(b)):
-                return None
-
-            def codegen(context, builder, sig, args):
-                return emit(builder, splat(builder, args[0], sig.args[0]),
-                            splat(builder, args[1], sig.args[1]))
-            return vty(a, b), codegen
-        ops[name] = op
-
-    binary("add", lambda b, x, y: b.fadd(x, y, flags=_FLAGS))
-    binary("sub", lambda b, x, y: b.fsub(x, y, flags=_FLAGS))
-    binary("mul", lambda b, x, y: b.fmul(x, y, flags=_FLAGS))
-    binary("div", lambda b, x, y: b.fdiv(x, y, flags=_FLAGS))
-    # Python's min(a, b) is a unless b < a; max(a, b) is a unless b > a
-    binary("min", lambda b, x, y: b.select(b.fcmp_ordered("<", y, x), y, x))
-    binary("max", lambda b, x, y: b.select(b.fcmp_ordered(">", y, x), y, x))
-
-    def compare(name, opstr, ordered=True):
-        @intrinsic
-        def op(typingctx, a, b):
-            if not (is_num(a) and is_num(b)):
-                return None
-
-            def codegen(context, builder, sig, args):
-                x = splat(builder, args[0], sig.args[0])
-                y = splat(builder, args[1], sig.args[1])
-                if ordered:
-                    return builder.fcmp_ordered(opstr, x, y)
-                return builder.fcmp_unordered(opstr, x, y)
-            return mty(a, b), codegen
-        ops[name] = op
-
-    compare("lt", "<")
-    compare("le", "<=")
-    compare("gt", ">")
-    compare("ge", ">=")
-    compare("eq", "==")
-    compare("ne", "!=", ordered=False)  # Python: nan != nan
-
-    def unary(name, emit):
-        @intrinsic
-        def op(typingctx, a):
-            if not is_num(a):
-                return None
-
-            def codegen(context, builder, sig, args):
-                return emit(builder, splat(builder, args[0], sig.args[0]))
-            return vty(a), codegen
-        ops[name] = op
-
-    def llvm_intrinsic(builder, name, x):
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(llv, [llv]),
-                                            f"llvm.{name}.v{W}f64")
+    def llvm_intrinsic(self, builder, name, x):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(self.llv, [self.llv]),
+                                            f"llvm.{name}.v{self.W}f64")
         return builder.call(fn, [x])
 
-    unary("neg", lambda b, x: b.fneg(x, flags=_FLAGS))
-    unary("abs", lambda b, x: llvm_intrinsic(b, "fabs", x))
-    unary("sqrt", lambda b, x: llvm_intrinsic(b, "sqrt", x))
-    unary("floor", lambda b, x: llvm_intrinsic(b, "floor", x))
-    unary("ceil", lambda b, x: llvm_intrinsic(b, "ceil", x))
-    unary("trunc", lambda b, x: llvm_intrinsic(b, "trunc", x))  # Python's int() of a float
-    unary("bc", lambda b, x: x)
+    def row_pointer(self, context, builder, aryty, ary, row):
+        """Row ``row`` of a lane array. Lane arrays are rows of W contiguous doubles (the
+        engine makes them C-ordered (.., W) and slices their first axis only), so the row
+        stride is the constant 8 W: no stride is read, and LLVM folds the offsets."""
+        arr = context.make_array(aryty)(context, builder, ary)
+        return builder.gep(builder.bitcast(arr.data, self.llv.as_pointer()), [row],
+                           inbounds=True)
 
-    def mask_op(name, emit, nargs):
-        if nargs == 1:
-            @intrinsic
-            def op(typingctx, a):
-                if not is_maskish(a):
-                    return None
 
-                def codegen(context, builder, sig, args):
-                    return emit(builder, msplat(builder, args[0], sig.args[0]))
-                return mty(a), codegen
-        else:
-            @intrinsic
-            def op(typingctx, a, b):
-                if not (is_maskish(a) and is_maskish(b)):
-                    return None
+def _is_num(t) -> bool:
+    return isinstance(t, (LaneVec, types.Number, types.Boolean))
 
-                def codegen(context, builder, sig, args):
-                    return emit(builder, msplat(builder, args[0], sig.args[0]),
-                                msplat(builder, args[1], sig.args[1]))
-                return mty(a, b), codegen
-        ops[name] = op
 
-    ones = ir.Constant(llm, [1] * W)
-    mask_op("mbc", lambda b, x: x, 1)
-    mask_op("mnot", lambda b, x: b.xor(x, ones), 1)
-    mask_op("mand", lambda b, x, y: b.and_(x, y), 2)
-    mask_op("mor", lambda b, x, y: b.or_(x, y), 2)
-    mask_op("mandnot", lambda b, x, y: b.and_(x, b.xor(y, ones)), 2)
+def _is_maskish(t) -> bool:
+    return isinstance(t, (LaneMask, types.Boolean))
 
+
+def _is_lane_array(a) -> bool:
+    return isinstance(a, types.Array) and a.ndim == 2 and a.dtype == types.float64
+
+
+def _first_lane(c: _Ctx, b, v):
+    """The index of the lowest set bit of the mask's bits v; 0 for no lane."""
+    fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(c.iw, [c.iw, ir.IntType(1)]),
+                                        f"llvm.cttz.i{c.W}")
+    tz = b.call(fn, [v, ir.Constant(ir.IntType(1), 0)])
+    tz = b.select(b.icmp_unsigned("==", v, ir.Constant(c.iw, 0)), ir.Constant(c.iw, 0), tz)
+    return b.zext(tz, ir.IntType(64))
+
+
+# --- the registry: one line per operation of each family -------------------------------------
+# emit(ctx, builder, *llvm values) -> llvm value
+_BINARY = {  # (number, number) -> vector
+    "add": lambda c, b, x, y: b.fadd(x, y, flags=_FLAGS),
+    "sub": lambda c, b, x, y: b.fsub(x, y, flags=_FLAGS),
+    "mul": lambda c, b, x, y: b.fmul(x, y, flags=_FLAGS),
+    "div": lambda c, b, x, y: b.fdiv(x, y, flags=_FLAGS),
+    # Python's min(a, b) is a unless b < a; max(a, b) is a unless b > a
+    "min": lambda c, b, x, y: b.select(b.fcmp_ordered("<", y, x), y, x),
+    "max": lambda c, b, x, y: b.select(b.fcmp_ordered(">", y, x), y, x),
+}
+_COMPARE = {  # (number, number) -> mask: (operator, ordered)
+    "lt": ("<", True), "le": ("<=", True), "gt": (">", True), "ge": (">=", True),
+    "eq": ("==", True), "ne": ("!=", False),  # Python: nan != nan
+}
+_UNARY = {  # number -> vector
+    "neg": lambda c, b, x: b.fneg(x, flags=_FLAGS),
+    "abs": lambda c, b, x: c.llvm_intrinsic(b, "fabs", x),
+    "sqrt": lambda c, b, x: c.llvm_intrinsic(b, "sqrt", x),
+    "floor": lambda c, b, x: c.llvm_intrinsic(b, "floor", x),
+    "ceil": lambda c, b, x: c.llvm_intrinsic(b, "ceil", x),
+    "trunc": lambda c, b, x: c.llvm_intrinsic(b, "trunc", x),  # Python's int() of a float
+    "bc": lambda c, b, x: x,  # a number as a vector (broadcast)
+}
+_MASK_UNARY = {  # mask -> mask
+    "mbc": lambda c, b, x: x,
+    "mnot": lambda c, b, x: b.xor(x, c.ones),
+}
+_MASK_BINARY = {  # (mask, mask) -> mask
+    "mand": lambda c, b, x, y: b.and_(x, y),
+    "mor": lambda c, b, x, y: b.or_(x, y),
+    "mandnot": lambda c, b, x, y: b.and_(x, b.xor(y, c.ones)),
+}
+_REDUCE = {  # the mask's bits (an integer of W bits) -> (a scalar, its type)
+    "any": (lambda c, b, v: b.icmp_unsigned("!=", v, ir.Constant(c.iw, 0)), types.boolean),
+    "first": (_first_lane, types.int64),
+}
+_SELECT = {  # select(m, a, b): a in the lanes of m, else b: (argument test, conversion, type)
+    "select": (_is_num, "splat", "vty"),
+    "mselect": (_is_maskish, "msplat", "mty"),
+}
+_SPECIAL: dict = {}  # name -> factory(ctx) -> intrinsic: the operations of their own shape
+
+
+def _special(name: str):
+    def register(factory):
+        _SPECIAL[name] = factory
+        return factory
+    return register
+
+
+# --- the families' factories -----------------------------------------------------------------
+def _binary(c: _Ctx, emit):
+    @intrinsic
+    def op(typingctx, a, b):
+        if not (_is_num(a) and _is_num(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return emit(c, builder, c.splat(builder, args[0], sig.args[0]),
+                        c.splat(builder, args[1], sig.args[1]))
+        return c.vty(a, b), codegen
+    return op
+
+
+def _compare(c: _Ctx, opstr: str, ordered: bool):
+    @intrinsic
+    def op(typingctx, a, b):
+        if not (_is_num(a) and _is_num(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            x = c.splat(builder, args[0], sig.args[0])
+            y = c.splat(builder, args[1], sig.args[1])
+            if ordered:
+                return builder.fcmp_ordered(opstr, x, y)
+            return builder.fcmp_unordered(opstr, x, y)
+        return c.mty(a, b), codegen
+    return op
+
+
+def _unary(c: _Ctx, emit):
+    @intrinsic
+    def op(typingctx, a):
+        if not _is_num(a):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return emit(c, builder, c.splat(builder, args[0], sig.args[0]))
+        return c.vty(a), codegen
+    return op
+
+
+def _mask_unary(c: _Ctx, emit):
+    @intrinsic
+    def op(typingctx, a):
+        if not _is_maskish(a):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return emit(c, builder, c.msplat(builder, args[0], sig.args[0]))
+        return c.mty(a), codegen
+    return op
+
+
+def _mask_binary(c: _Ctx, emit):
+    @intrinsic
+    def op(typingctx, a, b):
+        if not (_is_maskish(a) and _is_maskish(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return emit(c, builder, c.msplat(builder, args[0], sig.args[0]),
+                        c.msplat(builder, args[1], sig.args[1]))
+        return c.mty(a, b), codegen
+    return op
+
+
+def _reduce(c: _Ctx, emit, restype):
+    @intrinsic
+    def op(typingctx, m):
+        if not _is_maskish(m):
+            return None
+
+        def codegen(context, builder, sig, args):
+            bitsv = builder.bitcast(c.msplat(builder, args[0], sig.args[0]), c.iw)
+            return emit(c, builder, bitsv)
+        return restype(m), codegen
+    return op
+
+
+def _selector(c: _Ctx, ok, conv_name: str, rty_name: str):
+    conv, rty = getattr(c, conv_name), getattr(c, rty_name)
+
+    @intrinsic
+    def op(typingctx, m, a, b):
+        if not (_is_maskish(m) and ok(a) and ok(b)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.select(c.msplat(builder, args[0], sig.args[0]),
+                                  conv(builder, args[1], sig.args[1]),
+                                  conv(builder, args[2], sig.args[2]))
+        return rty(m, a, b), codegen
+    return op
+
+
+# --- the operations of their own shape ---------------------------------------------------------
+@_special("isfinite")
+def _isfinite(c: _Ctx):
     @intrinsic
     def isfinite(typingctx, a):
-        if not is_num(a):
+        if not _is_num(a):
             return None
 
         def codegen(context, builder, sig, args):
-            x = llvm_intrinsic(builder, "fabs", splat(builder, args[0], sig.args[0]))
+            x = c.llvm_intrinsic(builder, "fabs", c.splat(builder, args[0], sig.args[0]))
             # no fast-math flags: "one" is false for nan and for inf
-            return builder.fcmp_ordered("!=", x, ir.Constant(llv, [math.inf] * W))
-        return mty(a), codegen
-    ops["isfinite"] = isfinite
+            return builder.fcmp_ordered("!=", x, ir.Constant(c.llv, [math.inf] * c.W))
+        return c.mty(a), codegen
+    return isfinite
 
-    def selector(name, ok, conv, rty):
-        """select(m, a, b): a in the lanes of m, else b (numbers, or masks for mselect)."""
-        @intrinsic
-        def op(typingctx, m, a, b):
-            if not (is_maskish(m) and ok(a) and ok(b)):
-                return None
 
-            def codegen(context, builder, sig, args):
-                return builder.select(msplat(builder, args[0], sig.args[0]),
-                                      conv(builder, args[1], sig.args[1]),
-                                      conv(builder, args[2], sig.args[2]))
-            return rty(m, a, b), codegen
-        ops[name] = op
-
-    selector("select", is_num, splat, vty)
-    selector("mselect", is_maskish, msplat, mty)
-
+@_special("tofloat")
+def _tofloat(c: _Ctx):
     @intrinsic
     def tofloat(typingctx, m):  # a mask as 1.0 / 0.0
-        if not is_maskish(m):
+        if not _is_maskish(m):
             return None
 
         def codegen(context, builder, sig, args):
-            return builder.uitofp(msplat(builder, args[0], sig.args[0]), llv)
-        return vty(m), codegen
-    ops["tofloat"] = tofloat
+            return builder.uitofp(c.msplat(builder, args[0], sig.args[0]), c.llv)
+        return c.vty(m), codegen
+    return tofloat
 
+
+@_special("tomask")
+def _tomask(c: _Ctx):
     @intrinsic
     def tomask(typingctx, a):  # Python truth of a number: a != 0
-        if not is_num(a):
+        if not _is_num(a):
             return None
 
         def codegen(context, builder, sig, args):
-            x = splat(builder, args[0], sig.args[0])
-            return builder.fcmp_unordered("!=", x, ir.Constant(llv, [0.0] * W))
-        return mty(a), codegen
-    ops["tomask"] = tomask
+            x = c.splat(builder, args[0], sig.args[0])
+            return builder.fcmp_unordered("!=", x, ir.Constant(c.llv, [0.0] * c.W))
+        return c.mty(a), codegen
+    return tomask
 
+
+@_special("bits")
+def _bits(c: _Ctx):
     @intrinsic
     def bits(typingctx, m):  # the mask as an integer, bit l = lane l
         if not isinstance(m, LaneMask):
             return None
 
         def codegen(context, builder, sig, args):
-            v = builder.bitcast(args[0], ir.IntType(W))
+            v = builder.bitcast(args[0], ir.IntType(c.W))
             return builder.zext(v, ir.IntType(64))
         return types.int64(m), codegen
-    ops["bits"] = bits
+    return bits
 
-    def mask_reduce(name, emit, restype):
-        @intrinsic
-        def op(typingctx, m):
-            if not is_maskish(m):
-                return None
 
-            def codegen(context, builder, sig, args):
-                bitsv = builder.bitcast(msplat(builder, args[0], sig.args[0]), ir.IntType(W))
-                return emit(builder, bitsv)
-            return restype(m), codegen
-        ops[name] = op
-
-    iw = ir.IntType(W)
-    mask_reduce("any", lambda b, v: b.icmp_unsigned("!=", v, ir.Constant(iw, 0)),
-                types.boolean)
-
-    def _first(b, v):  # index of the lowest set bit; 0 for no lane
-        fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(iw, [iw, ir.IntType(1)]),
-                                            f"llvm.cttz.i{W}")
-        tz = b.call(fn, [v, ir.Constant(ir.IntType(1), 0)])
-        tz = b.select(b.icmp_unsigned("==", v, ir.Constant(iw, 0)), ir.Constant(iw, 0), tz)
-        return b.zext(tz, ir.IntType(64))
-    mask_reduce("first", _first, types.int64)
-
+@_special("mlane")
+def _mlane(c: _Ctx):
     @intrinsic
     def mlane(typingctx, m, i):
-        if not is_maskish(m) or not isinstance(i, types.Integer):
+        if not _is_maskish(m) or not isinstance(i, types.Integer):
             return None
 
         def codegen(context, builder, sig, args):
             idx = context.cast(builder, args[1], sig.args[1], types.int32)
-            return builder.extract_element(msplat(builder, args[0], sig.args[0]), idx)
+            return builder.extract_element(c.msplat(builder, args[0], sig.args[0]), idx)
         return types.boolean(m, i), codegen
-    ops["mlane"] = mlane
+    return mlane
 
+
+def _index32(builder, v):
+    return builder.trunc(v, ir.IntType(32)) if v.type.width > 32 else v
+
+
+@_special("lane")
+def _lane(c: _Ctx):
     @intrinsic
     def lane(typingctx, a, i):  # float value of lane i
         if not isinstance(a, LaneVec) or not isinstance(i, types.Integer):
             return None
 
         def codegen(context, builder, sig, args):
-            return builder.extract_element(args[0], builder.trunc(args[1], ir.IntType(32))
-                                           if args[1].type.width > 32 else args[1])
+            return builder.extract_element(args[0], _index32(builder, args[1]))
         return types.float64(a, i), codegen
-    ops["lane"] = lane
+    return lane
 
+
+@_special("insert")
+def _insert(c: _Ctx):
     @intrinsic
     def insert(typingctx, a, i, x):
-        if not isinstance(a, LaneVec) or not isinstance(i, types.Integer) or not is_num(x):
+        if not isinstance(a, LaneVec) or not isinstance(i, types.Integer) or not _is_num(x):
             return None
 
         def codegen(context, builder, sig, args):
             val = context.cast(builder, args[2], sig.args[2], types.float64)
-            idx = builder.trunc(args[1], ir.IntType(32)) if args[1].type.width > 32 else args[1]
-            return builder.insert_element(args[0], val, idx)
-        return vty(a, i, x), codegen
-    ops["insert"] = insert
+            return builder.insert_element(args[0], val, _index32(builder, args[1]))
+        return c.vty(a, i, x), codegen
+    return insert
 
+
+@_special("minsert")
+def _minsert(c: _Ctx):
     @intrinsic
     def minsert(typingctx, a, i, x):
         if not isinstance(a, LaneMask) or not isinstance(i, types.Integer) \
@@ -466,80 +533,93 @@ def _build_ops(W: int) -> dict:  # noqa: C901, PLR0915 (one table of small intri
             return None
 
         def codegen(context, builder, sig, args):
-            idx = builder.trunc(args[1], ir.IntType(32)) if args[1].type.width > 32 else args[1]
-            return builder.insert_element(args[0], args[2], idx)
-        return mty(a, i, x), codegen
-    ops["minsert"] = minsert
+            return builder.insert_element(args[0], args[2], _index32(builder, args[1]))
+        return c.mty(a, i, x), codegen
+    return minsert
 
-    def row_pointer(context, builder, aryty, ary, row):
-        """Row ``row`` of a lane array. Lane arrays are rows of W contiguous doubles (the
-        engine makes them C-ordered (.., W) and slices their first axis only), so the row
-        stride is the constant 8 W: no stride is read, and LLVM folds the offsets."""
-        arr = context.make_array(aryty)(context, builder, ary)
-        return builder.gep(builder.bitcast(arr.data, llv.as_pointer()), [row], inbounds=True)
 
-    def is_lane_array(a):
-        return isinstance(a, types.Array) and a.ndim == 2 and a.dtype == types.float64
-
+@_special("load")
+def _load(c: _Ctx):
     @intrinsic
     def load(typingctx, arr, row):
         """Row ``row`` of a lane array: entry ``row`` of every run."""
-        if not is_lane_array(arr) or not isinstance(row, types.Integer):
+        if not _is_lane_array(arr) or not isinstance(row, types.Integer):
             return None
 
         def codegen(context, builder, sig, args):
             row_ = context.cast(builder, args[1], sig.args[1], types.int64)
-            ptr = row_pointer(context, builder, sig.args[0], args[0], row_)
+            ptr = c.row_pointer(context, builder, sig.args[0], args[0], row_)
             return builder.load(ptr, align=8)
-        return vty(arr, row), codegen
-    ops["load"] = load
+        return c.vty(arr, row), codegen
+    return load
 
+
+@_special("mstore")
+def _mstore(c: _Ctx):
     @intrinsic
     def mstore(typingctx, arr, row, val, m):
         """Row ``row`` of a lane array := val, in the lanes of mask m only (a true masked
         store: the other lanes' memory is not touched)."""
-        if not (is_lane_array(arr) and isinstance(row, types.Integer) and is_num(val)
-                and is_maskish(m)):
+        if not (_is_lane_array(arr) and isinstance(row, types.Integer) and _is_num(val)
+                and _is_maskish(m)):
             return None
 
         def codegen(context, builder, sig, args):
             row_ = context.cast(builder, args[1], sig.args[1], types.int64)
-            ptr = row_pointer(context, builder, sig.args[0], args[0], row_)
-            v = splat(builder, args[2], sig.args[2])
-            mk = msplat(builder, args[3], sig.args[3])
-            fnty = ir.FunctionType(ir.VoidType(), [llv, llv.as_pointer(), ir.IntType(32), llm])
+            ptr = c.row_pointer(context, builder, sig.args[0], args[0], row_)
+            v = c.splat(builder, args[2], sig.args[2])
+            mk = c.msplat(builder, args[3], sig.args[3])
+            fnty = ir.FunctionType(ir.VoidType(), [c.llv, c.llv.as_pointer(), ir.IntType(32),
+                                                   c.llm])
             fn = cgutils.get_or_insert_function(builder.module, fnty,
-                                                f"llvm.masked.store.v{W}f64.p0")
+                                                f"llvm.masked.store.v{c.W}f64.p0")
             builder.call(fn, [v, ptr, ir.Constant(ir.IntType(32), 8), mk])
             return context.get_dummy_value()
         return types.none(arr, row, val, m), codegen
-    ops["mstore"] = mstore
+    return mstore
 
-    # libmvec's vector math, or lane by lane through numba's scalar math where absent
-    isa = _isa(W)
 
-    def vector_math(name, nargs):
-        sym = _variant(isa, W, name)
+def _vector_math(c: _Ctx, isa: str, name: str, nargs: int):
+    """libmvec's vector ``name`` (the symbol of this ISA and width)."""
+    sym = _variant(isa, c.W, name)
 
-        def codegen(context, builder, sig, llargs):
-            xs = [splat(builder, v, t) for v, t in zip(llargs, sig.args, strict=True)]
-            fnty = ir.FunctionType(llv, [llv] * nargs)
-            fn = cgutils.get_or_insert_function(builder.module, fnty, sym)
-            return builder.call(fn, xs)
+    def codegen(context, builder, sig, llargs):
+        xs = [c.splat(builder, v, t) for v, t in zip(llargs, sig.args, strict=True)]
+        fn = cgutils.get_or_insert_function(builder.module,
+                                            ir.FunctionType(c.llv, [c.llv] * nargs), sym)
+        return builder.call(fn, xs)
 
-        if nargs == 1:
-            @intrinsic
-            def op(typingctx, a):
-                return (vty(a), codegen) if is_num(a) else None
-        else:
-            @intrinsic
-            def op(typingctx, a, b):
-                return (vty(a, b), codegen) if is_num(a) and is_num(b) else None
-        return op
+    if nargs == 1:
+        @intrinsic
+        def op(typingctx, a):
+            return (c.vty(a), codegen) if _is_num(a) else None
+    else:
+        @intrinsic
+        def op(typingctx, a, b):
+            return (c.vty(a, b), codegen) if _is_num(a) and _is_num(b) else None
+    return op
 
-    for name, nargs in MATH_FUNCTIONS.items():
-        if name in have:
-            ops[name] = vector_math(name, nargs)
+
+def _build_ops(W: int) -> dict:
+    """Every lane operation for vectors of W runs, from the registry's tables: each family's
+    factory once per entry, then libmvec's vector math (or lane by lane where libmvec lacks
+    a function) and the composite operations."""
+    support = lane_support()
+    if W not in support.widths:
+        raise ValueError(f"lanes: {W} runs per vector is not available here "
+                         f"({support.reason or 'widths ' + str(support.widths)})")
+    c = _Ctx(W)
+    ops: dict = {}
+    ops.update({n: _binary(c, e) for n, e in _BINARY.items()})
+    ops.update({n: _compare(c, o, ordered) for n, (o, ordered) in _COMPARE.items()})
+    ops.update({n: _unary(c, e) for n, e in _UNARY.items()})
+    ops.update({n: _mask_unary(c, e) for n, e in _MASK_UNARY.items()})
+    ops.update({n: _mask_binary(c, e) for n, e in _MASK_BINARY.items()})
+    ops.update({n: _reduce(c, e, r) for n, (e, r) in _REDUCE.items()})
+    ops.update({n: _selector(c, *spec) for n, spec in _SELECT.items()})
+    ops.update({n: make(c) for n, make in _SPECIAL.items()})
+    have, isa = _vector_functions(W), _isa(W)
+    ops.update({n: _vector_math(c, isa, n, k) for n, k in MATH_FUNCTIONS.items() if n in have})
     ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
     ops.update(_composite(W, ops))
     return ops
