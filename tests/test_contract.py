@@ -67,7 +67,7 @@ def test_a_misspelt_hook_fails_where_the_class_declares_it():
     with pytest.raises(ConfigError, match=re.escape("'aply' is not a hook of a element; its "
                                                     "hooks are sample(k, t, u, x, c, d, p); "
                                                     "apply(t, u, x, c, d, p, dc)")):
-        class Broken:  # noqa: F841
+        class Broken:
             hooks = Hooks("element", {"sample": _seven, "aply": _seven})
 
 

@@ -14,11 +14,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no display is assumed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import LogLocator, NullFormatter  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.ticker import LogLocator, NullFormatter
 
-from .simulation.table import SimulationResult  # noqa: E402
+from .simulation.table import SimulationResult
 
 __all__ = ["position_symbols", "figure_states", "figure_control_and_z", "figure_z_and_control",
            "figure_finite_time", "figure_overlay", "figure_decay", "write_paper_figures",

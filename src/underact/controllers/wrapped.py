@@ -36,7 +36,7 @@ class Wrapped:
         return f"Wrapped({self.inner!r}, {', '.join(map(repr, self.elements))})"
 
 
-def Saturated(inner, u_max: float) -> Wrapped:  # noqa: N802 (a constructor by name)
+def Saturated(inner, u_max: float) -> Wrapped:
     """``inner`` with its output clipped at |u| <= u_max."""
     return Wrapped(inner, Saturation(u_max))
 

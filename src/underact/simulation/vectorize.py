@@ -96,7 +96,7 @@ class Kind(StrEnum):
     UI = "ui"
     U = "u"
     B = "b"
-    I = "i"  # noqa: E741 (the kind's letter)
+    I = "i"
     V = "v"
     M = "m"
     A = "a"
@@ -292,7 +292,7 @@ class LaneModule:
         return name
 
 
-class _Lowering:  # noqa: PLR0904 (one method per construct)
+class _Lowering:
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
                  lname: str, qualname: str, force_ret=None):
         self.mod = mod
