@@ -91,8 +91,8 @@ def hook(func):
 
     A hook never allocates (no ``np.empty``: it gets its work space as ``scratch``) and never
     keeps an array beyond the call, so numba's reference counting would only cost: an atomic
-    increment and decrement for every array view, which measured as the largest cost of the
-    whole loop. Slices inside a hook are free views.
+    increment and decrement for every array view (its measured cost: docs/architecture.md,
+    "The parts and their hooks"). Slices inside a hook are free views.
     """
     import numba
 

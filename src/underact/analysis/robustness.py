@@ -20,10 +20,9 @@ unmatched/matched terms ``d_i`` of eq. (9), which under a wrong ``a`` miss a ter
 Even on the nominal plant the linearised ``tau = 0`` loop is not exactly the design's linear
 analog (``underact.controllers.design.linear_analog_matrix``): the chain scaling makes rows
 1..n-1 the unit chain, but the law (51) does not cancel the drift ``f_4`` of
-``z_4' = phi_n u + f_4`` (eq. 8), whose linear part ``A[3, 2] z_3`` stays in the last row
-(on the QUBE the poles move from -125.3, -50.7, -11.36, -4.595 to -127.8, -47.55, -12.11,
--4.506). On QUBE plants within +-20 % the loop loses stability when ``a_true`` *exceeds*
-``a_nom`` (by about 18 %): the abscissa correlates positively with ``a_true/a_nom``.
+``z_4' = phi_n u + f_4`` (eq. 8), whose linear part ``A[3, 2] z_3`` stays in the last row.
+The poles this moves, and where on the QUBE's +-20 % box the loop loses stability, are
+measured in docs/normal_form.md ("The input leak under parametric uncertainty").
 
 What is linearised
 ------------------
