@@ -734,7 +734,7 @@ LANE_RUNNER = None  # opcount.count_operations: run the lane kernels as counting
 
 
 def _lane_source(spec: KernelSpec, width: int):
-    """The lane module's source and globals for a combination (see vectorize.py)."""
+    """The lane module's source and globals for a combination (see the vectorize package)."""
     import ast
 
     from .vectorize import Kind, LaneModule

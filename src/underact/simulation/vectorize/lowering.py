@@ -1,55 +1,6 @@
-"""The vectorizer: a part's scalar hook, rewritten to run W runs at once in SIMD lanes.
-
-A part is written once, as scalar numba code for one run (:mod:`underact.parts`). For the
-lane path the kernel factory hands each hook to :func:`LaneModule.function`, which reads the
-hook's Python source and writes a *lane version* of it (SPMD on SIMD, as ISPC does):
-
-* every value is **uniform** (the same in every run of the block: loop counters, offsets,
-  ``t``, literals) or **varying** (one per run: a ``LaneVec`` or ``LaneMask`` of
-  :mod:`underact.simulation.lanes`); a kind inference over the whole function decides which;
-* arrays become lane arrays, ``(entries, W)``, and ``x[i]`` one vector load of row i;
-* a branch on a varying condition runs both sides under masks (skipping a side no lane
-  takes), assignments inside become selects and stores become masked stores; a ``return``
-  inside one saves its value for those lanes and retires them;
-* a loop bound must be uniform: a varying one (``range(int(p[k]))``) takes the value of the
-  first lane and flags the block when another lane differs (the block then runs again on the
-  scalar path, so the result is always right);
-* math calls become libmvec vector calls; calls to other hooks become calls to their lane
-  versions, specialised on which arguments are varying.
-
-What the vectorizer cannot rewrite (integer bit operations, ``while`` on a varying
-condition, ...) is not an error: that call runs lane by lane, calling the scalar hook on
-each run's column, inside the vector code. :attr:`LaneModule.fallbacks` lists them.
-The kinds are the :class:`Kind` enumeration.
-
-Supported constructs (anything else raises :class:`Unsupported`, and that hook's calls run
-lane by lane):
-
-=====================================  ==============================================
-construct                              in the lane version
-=====================================  ==============================================
-``x = e``, ``a, b = f(...)``,          a variable's kind is the join of every value it
-``x += e``                             is assigned (a tuple unpacks a tuple kind)
-``arr[i] = e``                         a store into a lane array (masked in a branch)
-``if c:`` ... ``else:``                uniform c: a branch; varying c: both sides under
-                                       masks, a side no lane takes skipped
-``return e``                           anywhere; under a varying branch it saves e for
-                                       those lanes and retires them
-``for k in range(a, b, s)``            uniform bounds; a varying bound takes the first
-                                       lane's value and flags the block
-``while c:``                           uniform c only
-``break``, ``continue``                outside varying branches
-``+ - * / ** // %``, unary ``-``       on uniform and varying numbers
-``< <= > >= == !=``, ``and or not``    uniform bools or varying masks
-``a if c else b``                      a select where c varies
-``x[i]``, ``x[i:j]``, ``x.shape``      a row of a lane array, a view, its shape;
-                                       ``LAY[k]`` with a uniform k
-``math.f``, ``np.f``                   libmvec vector calls, ``isfinite``
-``abs min max int float bool``         by the kinds of their arguments
-a call of another hook                 its lane version, specialised on which
-                                       arguments vary
-=====================================  ==============================================
-"""
+"""The rewriting of one hook into its lane version: the kind inference over the whole
+function, then the code generation, statement by statement (the package docstring's table
+of the supported constructs)."""
 
 from __future__ import annotations
 
@@ -57,239 +8,34 @@ import ast
 import inspect
 import math
 import textwrap
-from dataclasses import dataclass, field
-from enum import StrEnum
+from typing import TYPE_CHECKING
 
-from ..parts import FASTMATH_SOURCE
-from .lanes import MATH_FUNCTIONS, lane_ops
+from ...parts import FASTMATH_SOURCE
+from ..lanes import MATH_FUNCTIONS
+from .kinds import UNIFORM, VARYING, Kind, Unsupported, is_varying, join, varying
 
-__all__ = ["LaneModule", "Unsupported", "Kind"]
-
-
-class Unsupported(Exception):
-    """A construct the vectorizer does not rewrite (the call then runs lane by lane)."""
-
-
-class Kind(StrEnum):
-    """What a value is in the lane version of a hook: the kind inference's lattice.
-
-    ======  ====================================================================
-    kind    value
-    ======  ====================================================================
-    UI      a uniform int (the same in every run of the block: loop counters, offsets)
-    U       a uniform number (``t``, literals, a uniform parameter)
-    B       a uniform bool
-    I       a varying int (one per run, held in a float vector)
-    V       a varying float (a ``LaneVec``)
-    M       a varying mask (a ``LaneMask``)
-    A       a lane array, ``(entries, W)``
-    UA      a uniform int array (the layout ``LAY``)
-    SHAPE   an array's shape
-    NONE    no value
-    TUPLE   the tag of a tuple kind, ``(Kind.TUPLE, kind, ...)``
-    ======  ====================================================================
-
-    A ``StrEnum``: each kind equals its one- or two-letter string, the form the kernel
-    factory and the generated names have always used.
-    """
-
-    UI = "ui"
-    U = "u"
-    B = "b"
-    I = "i"
-    V = "v"
-    M = "m"
-    A = "a"
-    UA = "ua"
-    SHAPE = "shape"
-    NONE = "none"
-    TUPLE = "t"
-
-
-UNIFORM = {Kind.UI, Kind.U, Kind.B}
-VARYING = {Kind.I, Kind.V, Kind.M}
+if TYPE_CHECKING:  # the module that calls the lowering
+    from .module import LaneModule
 
 _BIN = {ast.Add: ("+", "add"), ast.Sub: ("-", "sub"), ast.Mult: ("*", "mul"),
         ast.Div: ("/", "div"), ast.Pow: ("**", "pow"), ast.FloorDiv: ("//", "floordiv"),
         ast.Mod: ("%", "mod")}
+
+
 _CMP = {ast.Lt: ("<", "lt"), ast.LtE: ("<=", "le"), ast.Gt: (">", "gt"), ast.GtE: (">=", "ge"),
         ast.Eq: ("==", "eq"), ast.NotEq: ("!=", "ne")}
+
+
 _NUMPY_NAMES = {"arctanh": "atanh", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
                 "arctan2": "atan2", "power": "pow", "absolute": "abs"}  # numpy -> math names
+
+
 _UNARY_MATH = {"sqrt": "sqrt", "fabs": "abs", "floor": "floor", "ceil": "ceil",
                "trunc": "trunc", "isfinite": "isfinite"}
 
 
-def join(a, b):  # noqa: PLR0911 (one return per pair of kinds)
-    """The kind of a variable assigned values of kinds a and b."""
-    if a is None:
-        return b
-    if b is None or a == b:
-        return a
-    if isinstance(a, tuple) or isinstance(b, tuple):
-        if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
-            return (Kind.TUPLE,) + tuple(join(x, y) for x, y in zip(a[1:], b[1:], strict=True))
-        raise Unsupported(f"a variable holds both {a} and {b}")
-    pair = {a, b}
-    if pair <= {Kind.UI, Kind.U}:
-        return Kind.U
-    if pair <= {Kind.UI, Kind.I}:
-        return Kind.I
-    if pair <= {Kind.UI, Kind.U, Kind.I, Kind.V}:
-        return Kind.V
-    if pair <= {Kind.B, Kind.M}:
-        return Kind.M
-    raise Unsupported(f"a variable holds both {a} and {b}")
-
-
-def varying(k):
-    """The kind of a value of kind k once it differs between lanes."""
-    return {Kind.UI: Kind.I, Kind.U: Kind.V, Kind.B: Kind.M}.get(k, k) if not isinstance(k, tuple) else \
-        (Kind.TUPLE,) + tuple(varying(x) for x in k[1:])
-
-
-def is_varying(k) -> bool:
-    if isinstance(k, tuple):
-        return any(is_varying(x) for x in k[1:])
-    return k in VARYING
-
-
 def _is_int_const(node) -> bool:
     return isinstance(node, ast.Constant) and type(node.value) is int
-
-
-class _Shared:
-    """Every lane function generated in this process for one width, compiled once and
-    shared by every kernel that calls it (a hook's lane version does not depend on the
-    combination it sits in)."""
-
-    def __init__(self, width: int):
-        self.ns = {f"V_{k}": v for k, v in lane_ops(width).items()}
-        self.ns.update({"math": math, "W": width})
-        import numba
-
-        self.ns["numba"] = numba
-        # (id(py), kinds) -> (name, ret, py): py is kept so that its id is never reused
-        self.functions: dict = {}
-        self.info: dict = {}  # name -> (source, fallbacks, vectorized, callees)
-
-
-_SHARED: dict[int, _Shared] = {}
-
-
-def _shared(width: int) -> _Shared:
-    if width not in _SHARED:
-        _SHARED[width] = _Shared(width)
-    return _SHARED[width]
-
-
-def _plain(k):
-    """A kind (or a tuple of kinds) as plain strings: what names are digested from."""
-    if isinstance(k, tuple):
-        return tuple(_plain(x) for x in k)
-    return str(k) if isinstance(k, Kind) else k
-
-
-def _digest(*parts) -> str:
-    import hashlib
-
-    return hashlib.sha256("\x00".join(str(_plain(p)) for p in parts).encode()).hexdigest()[:12]
-
-
-@dataclass
-class LaneModule:
-    """The lane versions of the hooks one kernel uses: their names, source and globals.
-
-    The functions themselves live in a namespace shared by every kernel of this width in the
-    process; a function's name is a digest of its generated source, so the same hook gives
-    the same name (and the same kernel file) in every process."""
-
-    width: int
-    used: list = field(default_factory=list)  # names of the functions this kernel calls
-    fallbacks: list = field(default_factory=list)  # "name: reason" of calls run lane by lane
-    vectorized: list = field(default_factory=list)  # the hooks rewritten
-
-    def __post_init__(self):
-        self.shared = _shared(self.width)
-
-    @property
-    def globals(self) -> dict:
-        """The namespace of the lane functions (shared by every kernel of this width)."""
-        return self.shared.ns
-
-    def _use(self, name: str):
-        if name in self.used:
-            return
-        src, fallbacks, vectorized, callees = self.shared.info[name]
-        for c in callees:
-            self._use(c)
-        self.used.append(name)
-        for f in fallbacks:
-            if f not in self.fallbacks:
-                self.fallbacks.append(f)
-        if vectorized and vectorized not in self.vectorized:  # a hook (not the loop's own)
-            self.vectorized.append(vectorized)
-
-    def function(self, func, kinds: tuple, *, source: str | None = None,
-                 globals_: dict | None = None, name: str | None = None, returns=None):
-        """The lane version of ``func`` (a numba dispatcher or Python function) for argument
-        kinds ``kinds``: (its name, its return kind). ``returns`` fixes the return kind (an
-        entry of the loop returns varying values even where a part returns constants).
-        Raises Unsupported."""
-        py = getattr(func, "py_func", func)
-        key = (id(py), tuple(kinds))
-        sh = self.shared
-        if key in sh.functions:
-            lname, ret, _ = sh.functions[key]
-            if ret is None:
-                raise Unsupported(f"{py.__qualname__}: recursion")
-            self._use(lname)
-            return lname, ret
-        if source is None:
-            try:
-                source = textwrap.dedent(inspect.getsource(py))
-            except (OSError, TypeError) as exc:
-                raise Unsupported(f"no source for {py.__qualname__}") from exc
-        g = dict(py.__globals__) if globals_ is None else globals_
-        if py.__closure__:
-            g.update({n: c.cell_contents for n, c in
-                      zip(py.__code__.co_freevars, py.__closure__, strict=True)})
-        tree = ast.parse(source)
-        fdef = next((n for n in tree.body if isinstance(n, ast.FunctionDef)), None)
-        if fdef is None:
-            raise Unsupported(f"no function definition in the source of {py.__qualname__}")
-        base = name or (py.__name__.lstrip("_") or "f")
-        placeholder = f"{base}__LANE"
-        sh.functions[key] = (placeholder, None, py)  # recursion guard
-        n_fb, n_used = len(self.fallbacks), len(self.used)
-        try:
-            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__, returns)
-            src, ret = low.generate()
-        except Exception:
-            del sh.functions[key]
-            raise
-        lname = f"{base}__{_digest(src, kinds, returns, self.width)}"
-        src = src.replace(f"def {placeholder}(", f"def {lname}(")
-        sh.functions[key] = (lname, ret, py)
-        if lname not in sh.info:
-            callees = tuple(self.used[n_used:])
-            own = tuple(self.fallbacks[n_fb:])
-            label = f"{py.__module__}.{py.__qualname__}" if py.__module__ else ""
-            sh.info[lname] = (src, own, label, callees)
-            exec(compile(src, f"<lane version of {py.__qualname__}>", "exec"), sh.ns)
-        self._use(lname)
-        return lname, ret
-
-    def source(self) -> str:
-        """The source of the lane functions this kernel uses, callees first."""
-        return "\n\n".join(self.shared.info[n][0] for n in self.used)
-
-    def inject(self, obj, base: str) -> str:
-        """A global name for a Python object (a scalar hook called lane by lane)."""
-        py = getattr(obj, "py_func", obj)
-        name = f"G_{base}_{_digest(py.__module__, py.__qualname__)}"
-        self.shared.ns.setdefault(name, obj)
-        return name
 
 
 class _Lowering:
