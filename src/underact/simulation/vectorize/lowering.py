@@ -60,6 +60,7 @@ class _Lowering:
         self.needs_uniform: set[str] = set()  # names used in loop bounds and slice bounds
         self.entry_uniform: list[str] = []  # varying arguments the code needs uniform
         self.inferring = False
+        self.dry = False  # the inference: each construct's kinds, no code (see _dry)
 
     # --- helpers ------------------------------------------------------------------------------
     def fresh(self, base="_t"):
@@ -67,7 +68,8 @@ class _Lowering:
         return f"{base}{self.tmp}"
 
     def emit(self, line: str, ind: int):
-        self.lines.append("    " * ind + line)
+        if not self.dry:
+            self.lines.append("    " * ind + line)
 
     def glob(self, name):
         if name in self.g:
@@ -100,12 +102,24 @@ class _Lowering:
         self.inferring = True
         for _ in range(20):
             before = dict(self.kinds), self.ret
-            self._infer_block(self.fdef.body, 0)
+            self._dry(lambda: self.block(self.fdef.body, 1, "_act", 0))
             if (dict(self.kinds), self.ret) == before:
                 break
         else:
             raise Unsupported(f"{self.qualname}: kind inference did not settle")
         self.inferring = False
+
+    def _dry(self, run):
+        """``run()`` as the kind inference: the visitor without code (each construct
+        returns its kind and no code, emits nothing and uses no temporary name)."""
+        dry, n_lines, tmp = self.dry, len(self.lines), self.tmp
+        self.dry = True
+        try:
+            return run()
+        finally:
+            self.dry = dry
+            del self.lines[n_lines:]
+            self.tmp = tmp
 
     def _find_uniform_needs(self, body):
         for node in ast.walk(ast.Module(body=body, type_ignores=[])):
@@ -136,145 +150,12 @@ class _Lowering:
             raise Unsupported(f"{self.qualname}: an array view chosen under a varying branch")
         self.kinds[name] = join(self.kinds.get(name), k)
 
-    def _infer_block(self, body, depth):
-        for st in body:
-            self._infer_stmt(st, depth)
-
-    def _infer_stmt(self, st, depth):  # noqa: C901, PLR0912 (one branch per construct of the supported table)
-        if isinstance(st, ast.Assign):
-            if len(st.targets) != 1:
-                raise Unsupported(f"{self.qualname}: chained assignment")
-            t = st.targets[0]
-            k = self.kind(st.value)
-            if isinstance(t, ast.Name):
-                self.assign_kind(t.id, k, depth)
-            elif isinstance(t, ast.Tuple):
-                if not (isinstance(k, tuple) and len(k) == len(t.elts) + 1):
-                    raise Unsupported(f"{self.qualname}: tuple unpacking of {k}")
-                for e, ek in zip(t.elts, k[1:], strict=True):
-                    if not isinstance(e, ast.Name):
-                        raise Unsupported(f"{self.qualname}: unpacking into {ast.dump(e)}")
-                    self.assign_kind(e.id, ek, depth)
-            elif not isinstance(t, ast.Subscript):
-                raise Unsupported(f"{self.qualname}: assignment to {type(t).__name__}")
-        elif isinstance(st, ast.AugAssign):
-            if isinstance(st.target, ast.Name):
-                k = self.kind(ast.BinOp(left=ast.Name(st.target.id, ast.Load()), op=st.op,
-                                        right=st.value))
-                self.assign_kind(st.target.id, k, depth)
-        elif isinstance(st, ast.If):
-            k = self.kind(st.test)
-            d = depth + (1 if is_varying(k) else 0)
-            self._infer_block(st.body, d)
-            self._infer_block(st.orelse, d)
-        elif isinstance(st, ast.For):
-            self._check_range(st)
-            self.kinds[st.target.id] = Kind.UI
-            self._infer_block(st.body, depth)
-        elif isinstance(st, ast.While):
-            if is_varying(self.kind(st.test)):
-                raise Unsupported(f"{self.qualname}: while on a varying condition")
-            self._infer_block(st.body, depth)
-        elif isinstance(st, ast.Return):
-            k = Kind.NONE if st.value is None else self.kind(st.value)
-            if depth > 0:
-                k = varying(k)
-            if k == Kind.A:
-                raise Unsupported(f"{self.qualname}: returns an array")
-            self.ret = join(self.ret, k)
-        elif isinstance(st, (ast.Expr, ast.Pass, ast.Break, ast.Continue)):
-            if isinstance(st, ast.Expr) and not (isinstance(st.value, ast.Constant)
-                                                 and isinstance(st.value.value, str)):
-                self.kind(st.value)
-            if isinstance(st, (ast.Break, ast.Continue)) and depth > 0:
-                raise Unsupported(f"{self.qualname}: break/continue under a varying branch")
-        else:
-            raise Unsupported(f"{self.qualname}: {type(st).__name__} statement")
-
     def _check_range(self, st):
         it = st.iter
         if not (isinstance(st.target, ast.Name) and isinstance(it, ast.Call)
                 and isinstance(it.func, ast.Name) and it.func.id == "range" and not st.orelse
                 and it.func.id not in self.kinds and 1 <= len(it.args) <= 3):
             raise Unsupported(f"{self.qualname}: a for loop other than over range()")
-
-    def kind(self, node):  # noqa: C901, PLR0911, PLR0912 (one branch per construct of the supported table)
-        """The kind of an expression (no code)."""
-        if isinstance(node, ast.Constant):
-            return Kind.NONE if node.value is None else self._global_kind(node.value)
-        if isinstance(node, ast.Name):
-            if node.id in self.kinds:
-                return self.kinds[node.id]
-            if self.inferring and node.id in self.assigned:
-                return Kind.UI  # not assigned yet in this pass
-            return self._global_kind(self.glob(node.id))
-        if isinstance(node, ast.Attribute):
-            if isinstance(node.value, ast.Name) and node.value.id in self.kinds:
-                if self.kinds[node.value.id] == Kind.A and node.attr == Kind.SHAPE:
-                    return Kind.SHAPE
-                raise Unsupported(f"{self.qualname}: attribute {node.attr} of a local")
-            return self._global_kind(self.const_of(node))
-        if isinstance(node, ast.Subscript):
-            vk = self.kind(node.value)
-            if isinstance(node.slice, ast.Slice):
-                if vk != Kind.A or node.slice.step is not None:
-                    raise Unsupported(f"{self.qualname}: slice of {vk}")
-                return Kind.A
-            ik = self.kind(node.slice)
-            if vk == Kind.A:
-                if ik not in UNIFORM | VARYING:
-                    raise Unsupported(f"{self.qualname}: index of kind {ik}")
-                return Kind.V
-            if vk in (Kind.SHAPE, Kind.UA):
-                if ik not in UNIFORM:
-                    raise Unsupported(f"{self.qualname}: varying index into {vk}")
-                return Kind.UI
-            if isinstance(vk, tuple) and _is_int_const(node.slice):
-                return vk[1 + node.slice.value]
-            raise Unsupported(f"{self.qualname}: subscript of {vk}")
-        if isinstance(node, ast.BinOp):
-            op = type(node.op)
-            if op not in _BIN:
-                raise Unsupported(f"{self.qualname}: operator {op.__name__}")
-            a, b = self.kind(node.left), self.kind(node.right)
-            for k in (a, b):
-                if k not in UNIFORM | {Kind.I, Kind.V}:
-                    raise Unsupported(f"{self.qualname}: arithmetic on {k}")
-            if a in UNIFORM and b in UNIFORM:
-                return Kind.UI if a == b == Kind.UI and op not in (ast.Div, ast.Pow) else Kind.U
-            ints = {a, b} <= {Kind.UI, Kind.I} and op in (ast.Add, ast.Sub, ast.Mult, ast.FloorDiv,
-                                                      ast.Mod)
-            return Kind.I if ints else Kind.V
-        if isinstance(node, ast.UnaryOp):
-            k = self.kind(node.operand)
-            if isinstance(node.op, ast.Not):
-                return Kind.B if k in UNIFORM else Kind.M
-            if isinstance(node.op, (ast.USub, ast.UAdd)):
-                if k not in UNIFORM | {Kind.I, Kind.V}:
-                    raise Unsupported(f"{self.qualname}: unary minus of {k}")
-                return k
-            raise Unsupported(f"{self.qualname}: unary {type(node.op).__name__}")
-        if isinstance(node, ast.Compare):
-            ks = [self.kind(node.left)] + [self.kind(c) for c in node.comparators]
-            for op in node.ops:
-                if type(op) not in _CMP:
-                    raise Unsupported(f"{self.qualname}: comparison {type(op).__name__}")
-            for k in ks:
-                if k not in UNIFORM | {Kind.I, Kind.V}:
-                    raise Unsupported(f"{self.qualname}: comparison of {k}")
-            return Kind.B if all(k in UNIFORM for k in ks) else Kind.M
-        if isinstance(node, ast.BoolOp):
-            ks = [self.kind(v) for v in node.values]
-            return Kind.B if all(k in UNIFORM for k in ks) else Kind.M
-        if isinstance(node, ast.IfExp):
-            c = self.kind(node.test)
-            k = join(self.kind(node.body), self.kind(node.orelse))
-            return varying(k) if is_varying(c) else k
-        if isinstance(node, ast.Tuple):
-            return (Kind.TUPLE,) + tuple(self.kind(e) for e in node.elts)
-        if isinstance(node, ast.Call):
-            return self._call_kind(node)
-        raise Unsupported(f"{self.qualname}: expression {type(node).__name__}")
 
     def _global_kind(self, v):
         """The kind of a constant (a literal or a global's value)."""
@@ -308,9 +189,8 @@ class _Lowering:
                 return ("hook", obj)
         raise Unsupported(f"{self.qualname}: call of {ast.dump(f)}")
 
-    def _call_kind(self, node):  # noqa: PLR0911 (one branch per construct of the supported table)
-        what, obj = self._callee(node)
-        ks = [self.kind(a) for a in node.args]
+    def _call_kind(self, what, obj, ks):  # noqa: PLR0911 (one return per callee's rule)
+        """The kind of a call's value from its callee and its arguments' kinds."""
         if what == "math":
             name = _NUMPY_NAMES.get(obj, obj)
             if name == "isfinite":
@@ -326,7 +206,8 @@ class _Lowering:
             if obj == "float":
                 return Kind.U if ks[0] in UNIFORM else Kind.V
             if obj == "abs":
-                return ks[0] if ks[0] in (Kind.UI, Kind.I) else (Kind.U if ks[0] in UNIFORM else Kind.V)
+                return ks[0] if ks[0] in (Kind.UI, Kind.I) else (Kind.U if ks[0] in UNIFORM
+                                                                else Kind.V)
             k = ks[0]
             for x in ks[1:]:
                 k = join(k, x)
@@ -345,6 +226,7 @@ class _Lowering:
         return ret
 
     # --- code generation ----------------------------------------------------------------------
+
     def generate(self):
         self.infer()
         if self.force_ret is not None:
@@ -409,82 +291,139 @@ class _Lowering:
         self.emit(f"{name} = V_mand({cm}, _act)", ind)
         return name
 
-    def stmt(self, st, ind, cm, depth):  # noqa: C901, PLR0911, PLR0912, PLR0915 (one branch per construct of the supported table)
-        if isinstance(st, ast.Assign):
-            t = st.targets[0]
-            if isinstance(t, ast.Subscript):
-                self.store(t, st.value, ind, cm)
-                return cm
-            code, k = self.expr(st.value, ind, cm)
+    # --- statements: each construct's kinds (dry) and its code ---------------------------------
+    def stmt(self, st, ind, cm, depth):
+        """One statement under mask variable cm at varying-branch depth ``depth``; returns
+        the mask after it. Dry (the inference), it records the kinds it assigns."""
+        visit = _STATEMENTS.get(type(st))
+        if visit is None:
+            raise Unsupported(f"{self.qualname}: {type(st).__name__} statement")
+        return visit(self, st, ind, cm, depth)
+
+    def _s_assign(self, st, ind, cm, depth):
+        if len(st.targets) != 1:
+            raise Unsupported(f"{self.qualname}: chained assignment")
+        t = st.targets[0]
+        if self.dry:
+            k = self.expr(st.value, ind, cm)[1]
             if isinstance(t, ast.Name):
-                self.assign(t.id, code, k, ind, cm, depth)
-            else:  # a tuple
-                tmp = self.fresh()
-                self.emit(f"{tmp} = {code}", ind)
-                for i, e in enumerate(t.elts):
-                    self.assign(e.id, f"{tmp}[{i}]", k[1 + i], ind, cm, depth)
+                self.assign_kind(t.id, k, depth)
+            elif isinstance(t, ast.Tuple):
+                if not (isinstance(k, tuple) and len(k) == len(t.elts) + 1):
+                    raise Unsupported(f"{self.qualname}: tuple unpacking of {k}")
+                for e, ek in zip(t.elts, k[1:], strict=True):
+                    if not isinstance(e, ast.Name):
+                        raise Unsupported(f"{self.qualname}: unpacking into {ast.dump(e)}")
+                    self.assign_kind(e.id, ek, depth)
+            elif not isinstance(t, ast.Subscript):
+                raise Unsupported(f"{self.qualname}: assignment to {type(t).__name__}")
             return cm
-        if isinstance(st, ast.AugAssign):
-            binop = ast.BinOp(left=_load(st.target), op=st.op, right=st.value)
+        if isinstance(t, ast.Subscript):
+            self.store(t, st.value, ind, cm)
+            return cm
+        code, k = self.expr(st.value, ind, cm)
+        if isinstance(t, ast.Name):
+            self.assign(t.id, code, k, ind, cm, depth)
+        else:  # a tuple
+            tmp = self.fresh()
+            self.emit(f"{tmp} = {code}", ind)
+            for i, e in enumerate(t.elts):
+                self.assign(e.id, f"{tmp}[{i}]", k[1 + i], ind, cm, depth)
+        return cm
+
+    def _s_augassign(self, st, ind, cm, depth):
+        binop = ast.BinOp(left=_load(st.target), op=st.op, right=st.value)
+        if self.dry:
             if isinstance(st.target, ast.Name):
-                code, k = self.expr(binop, ind, cm)
-                self.assign(st.target.id, code, k, ind, cm, depth)
-            else:
-                self.store(st.target, binop, ind, cm)
+                self.assign_kind(st.target.id, self.expr(binop, ind, cm)[1], depth)
             return cm
-        if isinstance(st, ast.Expr):
-            code, _ = self.expr(st.value, ind, cm)
-            self.emit(code, ind)
+        if isinstance(st.target, ast.Name):
+            code, k = self.expr(binop, ind, cm)
+            self.assign(st.target.id, code, k, ind, cm, depth)
+        else:
+            self.store(st.target, binop, ind, cm)
+        return cm
+
+    def _s_expr(self, st, ind, cm, depth):
+        code, _ = self.expr(st.value, ind, cm)
+        self.emit(code, ind)
+        return cm
+
+    def _s_pass(self, st, ind, cm, depth):
+        return cm
+
+    def _s_jump(self, st, ind, cm, depth):  # break, continue
+        if self.dry and depth > 0:
+            raise Unsupported(f"{self.qualname}: break/continue under a varying branch")
+        self.emit("break" if isinstance(st, ast.Break) else "continue", ind)
+        return cm
+
+    def _s_if(self, st, ind, cm, depth):
+        code, k = self.expr(st.test, ind, cm)
+        if self.dry:
+            d = depth + (1 if is_varying(k) else 0)
+            self.block(st.body, ind + 1, cm, d)
+            self.block(st.orelse, ind + 1, cm, d)
             return cm
-        if isinstance(st, ast.Pass):
-            return cm
-        if isinstance(st, (ast.Break, ast.Continue)):
-            self.emit("break" if isinstance(st, ast.Break) else "continue", ind)
-            return cm
-        if isinstance(st, ast.If):
-            code, k = self.expr(st.test, ind, cm)
-            if not is_varying(k):
-                self.emit(f"if {code}:", ind)
-                self.block(st.body, ind + 1, cm, depth)
-                if st.orelse:
-                    self.emit("else:", ind)
-                    self.block(st.orelse, ind + 1, cm, depth)
-            else:
-                c = self.fresh("_c")
-                self.emit(f"{c} = {self.as_mask(code, k)}", ind)
-                mt = self.fresh("_mk")
-                self.emit(f"{mt} = V_mand({cm}, {c})", ind)
-                self.emit(f"if V_any({mt}):", ind)
-                self.block(st.body, ind + 1, mt, depth + 1)
-                if st.orelse:
-                    me = self.fresh("_mk")
-                    self.emit(f"{me} = V_mandnot({cm}, {c})", ind)
-                    self.emit(f"if V_any({me}):", ind)
-                    self.block(st.orelse, ind + 1, me, depth + 1)
-            if any(isinstance(n, ast.Return) for n in ast.walk(st)):
-                cm = self.refresh(cm, ind)
-            return cm
-        if isinstance(st, ast.For):
-            args = [self.uniform(a, ind, cm) for a in st.iter.args]
-            self.emit(f"for {st.target.id} in range({', '.join(args)}):", ind)
-            has_ret = any(isinstance(n, ast.Return) for n in ast.walk(st))
-            inner = cm
-            if has_ret and self.masked_returns:
-                inner = self.fresh("_mk")
-                self.emit(f"{inner} = V_mand({cm}, _act)", ind + 1)
-            self.block(st.body, ind + 1, inner, depth)
-            if has_ret:
-                cm = self.refresh(cm, ind)
-            return cm
-        if isinstance(st, ast.While):
-            code, _ = self.expr(st.test, ind, cm)
-            self.emit(f"while {code}:", ind)
+        if not is_varying(k):
+            self.emit(f"if {code}:", ind)
+            self.block(st.body, ind + 1, cm, depth)
+            if st.orelse:
+                self.emit("else:", ind)
+                self.block(st.orelse, ind + 1, cm, depth)
+        else:
+            c = self.fresh("_c")
+            self.emit(f"{c} = {self.as_mask(code, k)}", ind)
+            mt = self.fresh("_mk")
+            self.emit(f"{mt} = V_mand({cm}, {c})", ind)
+            self.emit(f"if V_any({mt}):", ind)
+            self.block(st.body, ind + 1, mt, depth + 1)
+            if st.orelse:
+                me = self.fresh("_mk")
+                self.emit(f"{me} = V_mandnot({cm}, {c})", ind)
+                self.emit(f"if V_any({me}):", ind)
+                self.block(st.orelse, ind + 1, me, depth + 1)
+        if any(isinstance(n, ast.Return) for n in ast.walk(st)):
+            cm = self.refresh(cm, ind)
+        return cm
+
+    def _s_for(self, st, ind, cm, depth):
+        if self.dry:
+            self._check_range(st)
+            self.kinds[st.target.id] = Kind.UI
             self.block(st.body, ind + 1, cm, depth)
             return cm
-        if isinstance(st, ast.Return):
-            self.ret_stmt(st, ind, cm, depth)
+        args = [self.uniform(a, ind, cm) for a in st.iter.args]
+        self.emit(f"for {st.target.id} in range({', '.join(args)}):", ind)
+        has_ret = any(isinstance(n, ast.Return) for n in ast.walk(st))
+        inner = cm
+        if has_ret and self.masked_returns:
+            inner = self.fresh("_mk")
+            self.emit(f"{inner} = V_mand({cm}, _act)", ind + 1)
+        self.block(st.body, ind + 1, inner, depth)
+        if has_ret:
+            cm = self.refresh(cm, ind)
+        return cm
+
+    def _s_while(self, st, ind, cm, depth):
+        code, k = self.expr(st.test, ind, cm)
+        if self.dry and is_varying(k):
+            raise Unsupported(f"{self.qualname}: while on a varying condition")
+        self.emit(f"while {code}:", ind)
+        self.block(st.body, ind + 1, cm, depth)
+        return cm
+
+    def _s_return(self, st, ind, cm, depth):
+        if self.dry:
+            k = Kind.NONE if st.value is None else self.expr(st.value, ind, cm)[1]
+            if depth > 0:
+                k = varying(k)
+            if k == Kind.A:
+                raise Unsupported(f"{self.qualname}: returns an array")
+            self.ret = join(self.ret, k)
             return cm
-        raise Unsupported(f"{self.qualname}: {type(st).__name__}")
+        self.ret_stmt(st, ind, cm, depth)
+        return cm
 
     def ret_stmt(self, st, ind, cm, depth):
         rk = self.ret
@@ -578,94 +517,167 @@ class _Lowering:
             return f"int(V_uni({code}, {cm}, _nu))"
         raise Unsupported(f"{self.qualname}: bound of kind {k}")
 
-    def expr(self, node, ind, cm):  # noqa: C901, PLR0911, PLR0912 (one branch per construct of the supported table)
-        """(code, kind) of an expression; may emit statements before it."""
-        k = self.kind(node)
-        if isinstance(node, ast.Constant):
-            return repr(node.value), k
-        if isinstance(node, ast.Name):
-            if node.id in self.kinds:
-                return node.id, k
-            return _literal(self.glob(node.id)), k
-        if isinstance(node, ast.Attribute):
-            if k == Kind.SHAPE:
-                return f"{node.value.id}.shape", k
-            return _literal(self.const_of(node)), k
-        if isinstance(node, ast.Subscript):
-            base, bk = self.expr(node.value, ind, cm)
-            if isinstance(node.slice, ast.Slice):
-                lo = "" if node.slice.lower is None else self.uniform(node.slice.lower, ind, cm)
-                hi = "" if node.slice.upper is None else self.uniform(node.slice.upper, ind, cm)
-                return f"{base}[{lo}:{hi}]", Kind.A
-            idx, ik = self.expr(node.slice, ind, cm)
-            if bk == Kind.A:
-                if ik in UNIFORM:
-                    return f"V_load({base}, {idx})", Kind.V
-                return f"V_loadi({base}, {idx}, {cm})", Kind.V
-            return f"{base}[{idx}]", k
-        if isinstance(node, ast.BinOp):
-            a, ak = self.expr(node.left, ind, cm)
-            b, bk = self.expr(node.right, ind, cm)
-            sym, name = _BIN[type(node.op)]
-            if ak in UNIFORM and bk in UNIFORM:
-                return f"({a} {sym} {b})", k
-            if name == "pow" and isinstance(node.right, ast.Constant) and \
-                    node.right.value in (2, 2.0):
-                return f"V_mul({a}, {a})", k
-            return f"V_{name}({a}, {b})", k
-        if isinstance(node, ast.UnaryOp):
-            a, ak = self.expr(node.operand, ind, cm)
-            if isinstance(node.op, ast.Not):
-                return (f"(not {a})", k) if ak in UNIFORM else (f"V_mnot({self.as_mask(a, ak)})",
-                                                                 k)
-            if isinstance(node.op, ast.UAdd):
-                return a, k
-            return (f"(-{a})", k) if ak in UNIFORM else (f"V_neg({a})", k)
-        if isinstance(node, ast.Compare):
-            codes = [self.expr(node.left, ind, cm)] + [self.expr(c, ind, cm)
-                                                       for c in node.comparators]
-            parts = []
-            for i, op in enumerate(node.ops):
-                (a, ak), (b, bk) = codes[i], codes[i + 1]
-                sym, name = _CMP[type(op)]
-                parts.append(f"({a} {sym} {b})" if ak in UNIFORM and bk in UNIFORM
-                             else f"V_{name}({a}, {b})")
-            if k == Kind.B:
-                return "(" + " and ".join(parts) + ")", k
-            out = parts[0]
-            for p in parts[1:]:
-                out = f"V_mand({out}, {p})"
-            return out, k
-        if isinstance(node, ast.BoolOp):
-            vals = [self.expr(v, ind, cm) for v in node.values]
-            if k == Kind.B:
-                sep = " and " if isinstance(node.op, ast.And) else " or "
-                return "(" + sep.join(c for c, _ in vals) + ")", k
-            fn = "V_mand" if isinstance(node.op, ast.And) else "V_mor"
-            out = self.as_mask(*vals[0])
-            for c, ck in vals[1:]:
-                out = f"{fn}({out}, {self.as_mask(c, ck)})"
-            return out, k
-        if isinstance(node, ast.IfExp):
-            c, ck = self.expr(node.test, ind, cm)
-            a, ak = self.expr(node.body, ind, cm)
-            b, bk = self.expr(node.orelse, ind, cm)
-            if ck in UNIFORM:
-                if is_varying(k):
-                    a, b = self.coerce(a, ak, k, ind), self.coerce(b, bk, k, ind)
-                return f"({a} if {c} else {b})", k
-            sel = "V_mselect" if k == Kind.M else "V_select"
-            return f"{sel}({self.as_mask(c, ck)}, {a}, {b})", k
-        if isinstance(node, ast.Tuple):
-            codes = [self.expr(e, ind, cm)[0] for e in node.elts]
-            return "(" + ", ".join(codes) + ",)", k
-        if isinstance(node, ast.Call):
-            return self.call(node, k, ind, cm)
-        raise Unsupported(f"{self.qualname}: {type(node).__name__}")
+    # --- expressions: each construct's (code, kind); dry, (None, kind) --------------------------
+    def expr(self, node, ind, cm):
+        """(code, kind) of an expression; may emit statements before it. Dry (the
+        inference), (None, kind) and nothing emitted."""
+        visit = _EXPRESSIONS.get(type(node))
+        if visit is None:
+            raise Unsupported(f"{self.qualname}: expression {type(node).__name__}")
+        return visit(self, node, ind, cm)
 
-    def call(self, node, k, ind, cm):  # noqa: C901, PLR0911 (one branch per construct of the supported table)
+    def _e_constant(self, node, ind, cm):
+        k = Kind.NONE if node.value is None else self._global_kind(node.value)
+        return (None if self.dry else repr(node.value)), k
+
+    def _e_name(self, node, ind, cm):
+        if node.id in self.kinds:
+            return node.id, self.kinds[node.id]
+        if self.inferring and node.id in self.assigned:
+            return node.id, Kind.UI  # not assigned yet in this pass
+        v = self.glob(node.id)
+        k = self._global_kind(v)
+        return (None if self.dry else _literal(v)), k
+
+    def _e_attribute(self, node, ind, cm):
+        if isinstance(node.value, ast.Name) and node.value.id in self.kinds:
+            if self.kinds[node.value.id] == Kind.A and node.attr == "shape":
+                return f"{node.value.id}.shape", Kind.SHAPE
+            raise Unsupported(f"{self.qualname}: attribute {node.attr} of a local")
+        v = self.const_of(node)
+        k = self._global_kind(v)
+        return (None if self.dry else _literal(v)), k
+
+    def _e_subscript(self, node, ind, cm):
+        base, vk = self.expr(node.value, ind, cm)
+        if isinstance(node.slice, ast.Slice):
+            if vk != Kind.A or node.slice.step is not None:
+                raise Unsupported(f"{self.qualname}: slice of {vk}")
+            if self.dry:
+                return None, Kind.A
+            lo = "" if node.slice.lower is None else self.uniform(node.slice.lower, ind, cm)
+            hi = "" if node.slice.upper is None else self.uniform(node.slice.upper, ind, cm)
+            return f"{base}[{lo}:{hi}]", Kind.A
+        idx, ik = self.expr(node.slice, ind, cm)
+        if vk == Kind.A:
+            if ik not in UNIFORM | VARYING:
+                raise Unsupported(f"{self.qualname}: index of kind {ik}")
+            if ik in UNIFORM:
+                return f"V_load({base}, {idx})", Kind.V
+            return f"V_loadi({base}, {idx}, {cm})", Kind.V
+        if vk in (Kind.SHAPE, Kind.UA):
+            if ik not in UNIFORM:
+                raise Unsupported(f"{self.qualname}: varying index into {vk}")
+            return f"{base}[{idx}]", Kind.UI
+        if isinstance(vk, tuple) and _is_int_const(node.slice):
+            return f"{base}[{idx}]", vk[1 + node.slice.value]
+        raise Unsupported(f"{self.qualname}: subscript of {vk}")
+
+    def _e_binop(self, node, ind, cm):
+        op = type(node.op)
+        if op not in _BIN:
+            raise Unsupported(f"{self.qualname}: operator {op.__name__}")
+        (a, ak), (b, bk) = self.expr(node.left, ind, cm), self.expr(node.right, ind, cm)
+        for x in (ak, bk):
+            if x not in UNIFORM | {Kind.I, Kind.V}:
+                raise Unsupported(f"{self.qualname}: arithmetic on {x}")
+        if ak in UNIFORM and bk in UNIFORM:
+            k = Kind.UI if ak == bk == Kind.UI and op not in (ast.Div, ast.Pow) else Kind.U
+        else:
+            ints = {ak, bk} <= {Kind.UI, Kind.I} and op in (ast.Add, ast.Sub, ast.Mult,
+                                                           ast.FloorDiv, ast.Mod)
+            k = Kind.I if ints else Kind.V
+        sym, name = _BIN[op]
+        if ak in UNIFORM and bk in UNIFORM:
+            return f"({a} {sym} {b})", k
+        if name == "pow" and isinstance(node.right, ast.Constant) and \
+                node.right.value in (2, 2.0):
+            return f"V_mul({a}, {a})", k
+        return f"V_{name}({a}, {b})", k
+
+    def _e_unaryop(self, node, ind, cm):
+        a, ak = self.expr(node.operand, ind, cm)
+        if isinstance(node.op, ast.Not):
+            if ak in UNIFORM:
+                return f"(not {a})", Kind.B
+            return (None if self.dry else f"V_mnot({self.as_mask(a, ak)})"), Kind.M
+        if isinstance(node.op, (ast.USub, ast.UAdd)):
+            if ak not in UNIFORM | {Kind.I, Kind.V}:
+                raise Unsupported(f"{self.qualname}: unary minus of {ak}")
+            if isinstance(node.op, ast.UAdd):
+                return a, ak
+            return (f"(-{a})", ak) if ak in UNIFORM else (f"V_neg({a})", ak)
+        raise Unsupported(f"{self.qualname}: unary {type(node.op).__name__}")
+
+    def _e_compare(self, node, ind, cm):
+        codes = [self.expr(node.left, ind, cm)] + [self.expr(c, ind, cm)
+                                                   for c in node.comparators]
+        for op in node.ops:
+            if type(op) not in _CMP:
+                raise Unsupported(f"{self.qualname}: comparison {type(op).__name__}")
+        for _, x in codes:
+            if x not in UNIFORM | {Kind.I, Kind.V}:
+                raise Unsupported(f"{self.qualname}: comparison of {x}")
+        k = Kind.B if all(x in UNIFORM for _, x in codes) else Kind.M
+        if self.dry:
+            return None, k
+        parts = []
+        for i, op in enumerate(node.ops):
+            (a, ak), (b, bk) = codes[i], codes[i + 1]
+            sym, name = _CMP[type(op)]
+            parts.append(f"({a} {sym} {b})" if ak in UNIFORM and bk in UNIFORM
+                         else f"V_{name}({a}, {b})")
+        if k == Kind.B:
+            return "(" + " and ".join(parts) + ")", k
+        out = parts[0]
+        for p in parts[1:]:
+            out = f"V_mand({out}, {p})"
+        return out, k
+
+    def _e_boolop(self, node, ind, cm):
+        vals = [self.expr(v, ind, cm) for v in node.values]
+        k = Kind.B if all(x in UNIFORM for _, x in vals) else Kind.M
+        if self.dry:
+            return None, k
+        if k == Kind.B:
+            sep = " and " if isinstance(node.op, ast.And) else " or "
+            return "(" + sep.join(c for c, _ in vals) + ")", k
+        fn = "V_mand" if isinstance(node.op, ast.And) else "V_mor"
+        out = self.as_mask(*vals[0])
+        for c, ck in vals[1:]:
+            out = f"{fn}({out}, {self.as_mask(c, ck)})"
+        return out, k
+
+    def _e_ifexp(self, node, ind, cm):
+        c, ck = self.expr(node.test, ind, cm)
+        a, ak = self.expr(node.body, ind, cm)
+        b, bk = self.expr(node.orelse, ind, cm)
+        k = join(ak, bk)
+        k = varying(k) if is_varying(ck) else k
+        if self.dry:
+            return None, k
+        if ck in UNIFORM:
+            if is_varying(k):
+                a, b = self.coerce(a, ak, k, ind), self.coerce(b, bk, k, ind)
+            return f"({a} if {c} else {b})", k
+        sel = "V_mselect" if k == Kind.M else "V_select"
+        return f"{sel}({self.as_mask(c, ck)}, {a}, {b})", k
+
+    def _e_tuple(self, node, ind, cm):
+        vals = [self.expr(e, ind, cm) for e in node.elts]
+        k = (Kind.TUPLE,) + tuple(x for _, x in vals)
+        return (None if self.dry else "(" + ", ".join(c for c, _ in vals) + ",)"), k
+
+    def _e_call(self, node, ind, cm):
         what, obj = self._callee(node)
         args = [self.expr(a, ind, cm) for a in node.args]
+        k = self._call_kind(what, obj, [x for _, x in args])
+        if self.dry:
+            return None, k
+        return self.call(what, obj, args, k, ind, cm)
+
+    def call(self, what, obj, args, k, ind, cm):  # noqa: C901, PLR0911 (one return per callee's rule)
+        """The code of a call of kind k with its arguments' (code, kind)."""
         if what == "math":
             name = _NUMPY_NAMES.get(obj, obj)
             if k in UNIFORM:
@@ -739,6 +751,20 @@ class _Lowering:
         if isinstance(k, tuple):
             return "(" + ", ".join(res) + ",)", k
         return res[0], k
+
+
+# the visitor's dispatch: one entry per construct of the package docstring's table
+_STATEMENTS = {ast.Assign: _Lowering._s_assign, ast.AugAssign: _Lowering._s_augassign,
+               ast.Expr: _Lowering._s_expr, ast.Pass: _Lowering._s_pass,
+               ast.Break: _Lowering._s_jump, ast.Continue: _Lowering._s_jump,
+               ast.If: _Lowering._s_if, ast.For: _Lowering._s_for,
+               ast.While: _Lowering._s_while, ast.Return: _Lowering._s_return}
+_EXPRESSIONS = {ast.Constant: _Lowering._e_constant, ast.Name: _Lowering._e_name,
+                ast.Attribute: _Lowering._e_attribute, ast.Subscript: _Lowering._e_subscript,
+                ast.BinOp: _Lowering._e_binop, ast.UnaryOp: _Lowering._e_unaryop,
+                ast.Compare: _Lowering._e_compare, ast.BoolOp: _Lowering._e_boolop,
+                ast.IfExp: _Lowering._e_ifexp, ast.Tuple: _Lowering._e_tuple,
+                ast.Call: _Lowering._e_call}
 
 
 def _flat(k):
