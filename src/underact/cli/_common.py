@@ -104,16 +104,6 @@ def t_final_option(sp, *, default=None, help: str | None = None) -> None:
                                   "simulated time in seconds (default: the scenario's)"))
 
 
-def seed_option(sp, *, default: int = 0, help: str = "seed of the draws") -> None:
-    sp.add_argument("--seed", type=_seed_arg(), default=default,
-                    help=f"{help} (default: %(default)s)")
-
-
-def out_option(sp, default: str | None, help: str = "output folder") -> None:
-    sp.add_argument("--out", default=default,
-                    help=f"{help} (default: %(default)s)" if default is not None else help)
-
-
 def quiet_option(sp) -> None:
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -121,12 +111,6 @@ def quiet_option(sp) -> None:
 def no_progress_option(sp) -> None:
     sp.add_argument("--no-progress", action="store_true",
                     help="hide the progress bar (shown only on a terminal)")
-
-
-def controllers_option(sp, default: str) -> None:
-    """``--controller`` repeatable; ``default`` says what runs without it."""
-    sp.add_argument("--controller", action="append", metavar="NAME",
-                    help=f"controller name or .toml design, repeatable (default: {default})")
 
 
 class _Parser(argparse.ArgumentParser):
