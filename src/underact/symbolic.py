@@ -56,8 +56,9 @@ _TABLE_POINTS = 2001  # knots of a tabulated z1 integral over the domain
 def _sympy():
     try:
         import sympy
-    except ImportError as exc:  # pragma: no cover - sympy is a dependency of the extra
-        raise ConfigError("underact.symbolic needs SymPy: pip install sympy") from exc
+    except ImportError as exc:  # pragma: no cover - sympy is the "symbolic" extra
+        raise ConfigError("underact.symbolic needs SymPy (pip install 'underact[symbolic]')"
+                          ) from exc
     return sympy
 
 

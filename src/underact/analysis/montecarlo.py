@@ -436,9 +436,9 @@ def connect(scheduler):
     unreachable scheduler is a ConfigError naming ``--scheduler``."""
     try:
         from dask.distributed import Client
-    except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise ConfigError("--scheduler: needs dask[distributed] (pip install "
-                          "'dask[distributed]')") from exc
+    except ImportError as exc:  # the "dask" extra is missing
+        raise ConfigError("--scheduler: needs Dask's distributed scheduler (pip install "
+                          "'underact[dask]')") from exc
     if isinstance(scheduler, Client):
         return scheduler
     try:
