@@ -151,3 +151,19 @@ def test_each_command_declares_its_options_beside_its_handler(capsys):
         main(["run", "--help"])
     out = capsys.readouterr().out
     assert "(default: 0.0001)" in out and "(default: qube-servo-2)" in out
+
+
+def test_a_reader_that_stops_early_gets_no_error():
+    """``underact list | head -1``: the closed pipe ends the command quietly (status 141, as
+    a process killed by SIGPIPE), not with an error line on stderr."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # the reader has stopped before the first line
+    p = subprocess.run([sys.executable, "-m", "underact", "list"], stdout=w,
+                       stderr=subprocess.PIPE, timeout=120)
+    os.close(w)
+    assert p.returncode == 141
+    assert p.stderr.decode() == ""

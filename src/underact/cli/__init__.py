@@ -161,15 +161,26 @@ def main(argv: list[str] | None = None) -> int:
             print(plugin_error(path, exc), file=sys.stderr)
             return 2
     parser = build_parser()
-    args = resolve_defaults(parser.parse_args(_join_negative_values(argv)))
+    return _run(resolve_defaults(parser.parse_args(_join_negative_values(argv))))
+
+
+def _run(args) -> int:
+    """The command's handler, with its errors as one line on stderr and an exit status: 2
+    for a bad input, 130 on Ctrl-C, 141 (quietly) when the reader of its output stops."""
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
+        return status
     except KeyboardInterrupt:
         print("underact: interrupted; files already written are kept", file=sys.stderr)
         return 130
     except (UnderactError, ValueError) as exc:
         print(f"underact: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader stopped (underact list | head): quietly, as SIGPIPE
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
+        return 141
     except OSError as exc:  # an output directory that cannot be written, a missing file
         print(f"underact: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
               file=sys.stderr)
