@@ -37,6 +37,7 @@ generated and compiled per combination of part types, and calls the hooks above.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import namedtuple
 from dataclasses import dataclass, fields, is_dataclass
@@ -146,8 +147,6 @@ CONTRACT: dict[str, tuple[HookSpec, ...]] = {
 def _positional_count(func) -> int | None:
     """The number of positional parameters of ``func`` (None with ``*args``, ``**kw``, a
     keyword-only parameter or a default: the kernel passes every argument by position)."""
-    import inspect
-
     try:
         params = inspect.signature(func).parameters.values()
     except (TypeError, ValueError):
@@ -191,8 +190,6 @@ class Hooks:
                                   f"({spec.signature()})")
             n = _positional_count(py)
             if n != len(spec.args):
-                import inspect
-
                 got = str(inspect.signature(py))
                 raise ConfigError(f"{self.kind} hook {name}{where}: {py.__name__}{got} takes "
                                   f"{'other than positional arguments' if n is None else f'{n} arguments'}; "

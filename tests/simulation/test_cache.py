@@ -85,7 +85,7 @@ def test_entries_group_a_kernel_with_numbas_files_and_evict_the_oldest_first(tmp
     es = cache.entries(tmp_path)
     assert [e.name for e in es] == ["sys_ddd", "k_aaa", "kl_bbb", "k_ccc"]
     assert [len(e.files) for e in es] == [2, 2, 2, 2]
-    assert cache.cache_size(tmp_path) == 6502
+    assert sum(e.size for e in es) == 6502
     removed = cache.evict(limit=2500, directory=tmp_path)
     assert removed == ["sys_ddd", "k_aaa", "kl_bbb"]
     assert [e.name for e in cache.entries(tmp_path)] == ["k_ccc"]

@@ -471,8 +471,10 @@ def run_suite(plant: str, controllers, *, scenario: str = "near-upright", criter
     if progress:
         progress.start(total)
     frames = []
+    rig_obs = loop.observers(entry) if rig else None  # the same for every criterion
     for c in crits:
-        runs = _criterion_runs(c, setups[c.name], sensor_seeds[c.name], entry, loop, own, dt)
+        runs = _criterion_runs(c, setups[c.name], sensor_seeds[c.name], entry, loop, own, dt,
+                               rig_obs)
         for name, ctrl in zip(controllers, ctrls, strict=True):
             frames.append(_criterion_frame(c, setups[c.name], runs, name, ctrl, rig,
                                            t_final=t_final, dt=dt, seed=seed))
@@ -542,7 +544,7 @@ def _draw_setups(crits, seed: int, rig: bool):
     return setups, sensor_seeds
 
 
-def _criterion_runs(c, lst, sensor_seeds, entry, loop, own, dt) -> dict:
+def _criterion_runs(c, lst, sensor_seeds, entry, loop, own, dt, rig_obs) -> dict:
     """The batch of one criterion's runs: plants, starts, disturbances, sensors, each run's
     elements (their parameters may differ between levels) and the observers."""
     stop = {s.stop_on_settle for _, _, _, s in lst}
@@ -560,7 +562,7 @@ def _criterion_runs(c, lst, sensor_seeds, entry, loop, own, dt) -> dict:
                           for lp, sd in zip(lps, sensor_seeds, strict=True)]
         runs["elements"] = [lp.chain(entry, dt, before=own, between=s.elements)
                             for lp, (_, _, _, s) in zip(lps, lst, strict=True)]
-        runs["obs"] = loop.observers(entry)
+        runs["obs"] = rig_obs
     else:
         from ..observers.rig import Balanced
         from ..observers.standard import default_observers

@@ -16,6 +16,7 @@ from ._common import (
     dt_option,
     plant_option,
     quiet_option,
+    t_final_option,
 )
 from ._tables import _align, _fmt
 
@@ -38,7 +39,7 @@ def _options_hardware_check(sp) -> None:
     sp.add_argument("--physics", choices=("underact", "mujoco", "both"), default="both",
                     help="which physics runs the plant (default: %(default)s)")
     dt_option(sp)
-    sp.add_argument("--t-final", type=_positive_float("--t-final"), default=10.0)
+    t_final_option(sp, default=10.0)
     sp.add_argument("--json", default=None, metavar="FILE", help="write the runs as JSON")
     quiet_option(sp)
 

@@ -12,6 +12,7 @@ from ._common import (
     _seed_arg,
     command,
     dt_option,
+    t_final_option,
 )
 
 
@@ -87,8 +88,7 @@ def cmd_cache(args) -> int:
 def _options_bench(sp) -> None:
     sp.add_argument("--runs", type=_positive_int("--runs"), default=1000,
                     help="runs in the batch (default: %(default)s)")
-    sp.add_argument("--t-final", type=_positive_float("--t-final"), default=10.0,
-                    help="simulated seconds per run (default: %(default)g)")
+    t_final_option(sp, default=10.0, help="simulated seconds per run (default: %(default)g)")
     dt_option(sp)
     sp.add_argument("--wall-cap", type=_positive_float("--wall-cap"), default=20.0,
                     help="wall-time cap in seconds for each alternative (default: %(default)g)")

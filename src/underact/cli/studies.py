@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..errors import UnderactError
-from ..registry import plant_entry, plant_names
+from ..registry import plant_entry
 from ._common import (
     _a_factor_arg,
     _add_loop_options,
@@ -41,11 +41,9 @@ from ._tables import _align, _fmt
 def _options_compare(sp) -> None:
     sp.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                     help="scenarios (default: each plant's reproduce scenarios)")
-    sp.add_argument("--plant", default=None, choices=plant_names(),
-                    help="one plant (default: every registered plant)")
+    plant_option(sp, default=None, help="one plant (default: every registered plant)")
     dt_option(sp)
-    sp.add_argument("--t-final", type=_positive_float("--t-final"), default=None,
-                    help="simulated time in seconds (default: the scenario's, 10 s)")
+    t_final_option(sp, help="simulated time in seconds (default: the scenario's, 10 s)")
     sp.add_argument("--u-max", type=_positive_float("--u-max"), default=None,
                     help="actuator saturation for every controller (N·m)")
     sp.add_argument("--controller", action="append", metavar="FILE",
@@ -144,8 +142,7 @@ def _options_analyze(sp) -> None:
     sp.add_argument("--seed", type=_seed_arg(), default=1, help="seed of the draws (default: "
                     "%(default)s)")
     dt_option(sp)
-    sp.add_argument("--t-final", type=_positive_float("--t-final"), default=None,
-                    help="horizon in s (default: the longest scenario's)")
+    t_final_option(sp, help="horizon in s (default: the longest scenario's)")
     sp.add_argument("--out", default="results/analyze", help="output folder "
                     "(default: %(default)s)")
     no_progress_option(sp)
@@ -383,8 +380,7 @@ def _options_robustness(sp) -> None:
                     help="largest pulse peak, in m g l (default: %(default)g)")
     sp.add_argument("--seed", type=_seed_arg(), default=0)
     dt_option(sp)
-    sp.add_argument("--t-final", type=_positive_float("--t-final"), default=15.0,
-                    help="horizon of every run, s (default: %(default)g)")
+    t_final_option(sp, default=15.0, help="horizon of every run, s (default: %(default)g)")
     sp.add_argument("--out", default="results/robustness",
                     help="output folder (default: %(default)s)")
     sp.add_argument("--swing-up", action=argparse.BooleanOptionalAction, default=None,

@@ -33,7 +33,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["cache_dir", "reach", "reach_digest", "entries", "cache_size", "clear_cache",
+__all__ = ["cache_dir", "reach", "reach_digest", "entries", "clear_cache",
            "evict", "touch", "max_bytes", "CacheEntry"]
 
 _PACKAGE = __name__.split(".")[0]  # "underact"
@@ -202,11 +202,6 @@ def entries(directory: Path | None = None) -> list[CacheEntry]:
         out.append(CacheEntry(name, tuple(sorted(files)), sum(s.st_size for s in st),
                               max((s.st_mtime for s in st), default=0.0)))
     return sorted(out, key=lambda e: e.last_used)
-
-
-def cache_size(directory: Path | None = None) -> int:
-    """Bytes held by the cache's entries."""
-    return sum(e.size for e in entries(directory))
 
 
 def max_bytes() -> float:

@@ -779,8 +779,8 @@ def _lane_source(spec: KernelSpec, width: int):
                       f"        sc_ = {chk}(tmp[LAY[{s.x_end}]:LAY[{s.w_end}]], pc, live, NU)\n"
                       f"        st = V_select(V_eq(st, 0.0), sc_, st)")
     obs_start, obs_update = [], []
+    a_, u_, v_ = Kind.A, Kind.U, Kind.V
     for i in range(n_o):
-        a_, u_, v_ = Kind.A, Kind.U, Kind.V
         f0 = shim_fn(f"obs_start_{i}", (a_, a_, u_, a_, v_, v_, v_), None)
         f1 = shim_fn(f"obs_update_{i}", (a_, a_, u_, u_, a_, v_, v_, v_), Kind.M)
         obs_start.append(f"        {f0}(acc{i}, po{i}, 0.0, X, u, u_cmd, flag, alive, NU)")

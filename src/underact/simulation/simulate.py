@@ -51,14 +51,9 @@ def _positive(name: str, v) -> float:
     return v
 
 
-def _per_run(name: str, value, B: int | None, *, is_list) -> list | None:
-    """``value`` as a list of B (one for all, or one per run); None when B is still open."""
-    if is_list(value):
-        vals = list(value)
-        if B is not None and len(vals) not in (1, B):
-            raise ConfigError(f"{name}: expected one or {B} values, got {len(vals)}")
-        return vals
-    return [value]
+def _as_list(value) -> list:
+    """``value`` as given per run (a list or tuple), or as the one value for every run."""
+    return list(value) if isinstance(value, (list, tuple)) else [value]
 
 
 def _broadcast(name: str, vals: list, B: int) -> list:
@@ -207,10 +202,6 @@ class _Loop:
         return self.inner[0].n_states if self.closed else 0
 
 
-def _is_seq(v) -> bool:
-    return isinstance(v, (list, tuple))
-
-
 def _steps(t_final, dt, save_every) -> tuple[float, int, int, bool]:
     dt = _positive("dt", dt)
     t_final = _positive("t_final", t_final)
@@ -231,9 +222,7 @@ def _resolve(plant, controller, x0, *, elements, sensor, disturbance, observers,
     dt, n_steps, save_every, keep = _steps(t_final, dt, save_every)
     if x0 is None:
         raise ConfigError("x0: give the initial state")
-    plants = _per_run("plant", plant, None, is_list=_is_seq)
-    ctrls = _per_run("controller", controller, None, is_list=_is_seq)
-    dists = _per_run("disturbance", disturbance, None, is_list=_is_seq)
+    plants, ctrls, dists = _as_list(plant), _as_list(controller), _as_list(disturbance)
     try:
         x0 = np.asarray(x0, dtype=np.float64)
     except (TypeError, ValueError):
@@ -299,7 +288,7 @@ def _resolve_controllers(ctrls: list, run_elems: list) -> tuple[list, list]:
 
 
 def _resolve_sensors(sensor, B: int, *, closed: bool) -> list:
-    sensors = _broadcast("sensor", list(sensor) if _is_seq(sensor) else [sensor], B)
+    sensors = _broadcast("sensor", _as_list(sensor), B)
     if any((m is None) != (sensors[0] is None) for m in sensors):
         raise ConfigError("sensor: a batch cannot mix runs with and without a sensor")
     if sensors[0] is not None:
@@ -355,8 +344,8 @@ class _Packed:
     D: np.ndarray
     ACC: np.ndarray
     P: np.ndarray
-    d_sizes: list  # the sensor's and each element's discrete-state size, in D's order
-    acc_sizes: list  # each observer's accumulator size, in ACC's order
+    d_bounds: np.ndarray  # D's columns: the sensor's, then each element's, from d_bounds[i]
+    acc_bounds: np.ndarray  # ACC's columns: observer i's from acc_bounds[i] to [i + 1]
 
 
 def _rows(name: str, values, what: str) -> np.ndarray:
@@ -414,8 +403,13 @@ def _pack(loop: _Loop) -> _Packed:
     kern = K.build_kernel(spec)
     LAY, X, P, D, ACC = kern.slots.fill(blocks)
     return _Packed(spec=spec, kernel=kern, LAY=LAY, X=X, D=D, ACC=ACC, P=P,
-                   d_sizes=[a.shape[1] for a in blocks.d_sens + blocks.d_elem],
-                   acc_sizes=[a.shape[1] for a in blocks.acc])
+                   d_bounds=_bounds(blocks.d_sens + blocks.d_elem),
+                   acc_bounds=_bounds(blocks.acc))
+
+
+def _bounds(arrays: list) -> np.ndarray:
+    """0 and the cumulative column counts of ``arrays``: where each one's columns start."""
+    return np.concatenate([[0], np.cumsum([a.shape[1] for a in arrays])]).astype(int)
 
 
 # --- stage 3: run ---------------------------------------------------------------------------------
@@ -512,8 +506,8 @@ def _steps_in_chunks(step_batch, META, n_steps: int, dt: float, progress: bool,
 # --- stage 4: the table ---------------------------------------------------------------------------
 def _tabulate(loop: _Loop, pk: _Packed, out: _Out, *, seeds, labels) -> RunTable:
     B = loop.B
-    seeds_l = _broadcast("seeds", list(seeds) if _is_seq(seeds) else [seeds], B)
-    label_cols = {name: _broadcast(name, list(v) if _is_seq(v) else [v], B)
+    seeds_l = _broadcast("seeds", _as_list(seeds), B)
+    label_cols = {name: _broadcast(name, _as_list(v), B)
                   for name, v in (labels or {}).items() if name != "label"}
     shared: dict[int, dict] = {}  # one configuration dict per distinct part object
 
@@ -556,10 +550,10 @@ def _row(loop: _Loop, pk: _Packed, out: _Out, b: int, seed, labels: dict) -> dic
     row.update({"diverged": diverged,
                 "divergence_time_s": float(out.META[b, K.META_DIV_TIME]) if diverged else np.nan,
                 "divergence_reason": _reason(loop, b, status) if diverged else None})
-    a = np.concatenate([[0], np.cumsum(pk.acc_sizes)]).astype(int)
+    a = pk.acc_bounds
     for i, o in enumerate(loop.obs):
         row.update(o.columns(pk.ACC[b, a[i]:a[i + 1]], info))
-    d = np.concatenate([[0], np.cumsum(pk.d_sizes)]).astype(int)
+    d = pk.d_bounds
     first = 1 if loop.has_sensor else 0  # D holds the sensor's state first
     for i, e in enumerate(loop.elems[b]):  # an element may report its own columns
         if hasattr(e, "columns"):
