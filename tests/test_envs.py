@@ -36,8 +36,8 @@ def test_seeded_resets_repeat_and_differ():
 
 
 def test_one_step_is_the_engines_physics():
-    """A step of the environment from x0 under a constant action equals the engine's run of
-    the same plant (the kernel's RK4, the same rhs hook), and SciPy under an action."""
+    """A step of the environment from x0 under a constant action is the engine's run of the
+    same plant bit for bit (the same run loop and rhs hook), and SciPy's under an action."""
     from scipy.integrate import solve_ivp
 
     from underact.registry import plant_for
@@ -48,7 +48,7 @@ def test_one_step_is_the_engines_physics():
     nominal = env.batch.nominal
     env.step(np.array([0.0]))
     ref = ua.simulate([nominal], None, x0, t_final=env.batch.period, dt=env.batch.dt).run(0)
-    np.testing.assert_allclose(env.batch.X[0], ref.x[-1], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(env.batch.X[0], ref.x[-1])  # the one loop: bit for bit
     env.reset(seed=0, options={"x0": x0})
     env.step(np.array([0.03]))
     model = plant_for(nominal)
@@ -147,3 +147,15 @@ def test_bad_options_name_the_field():
     env = gym.make("underact/RotaryPendulum-v0")
     with pytest.raises(ConfigError, match="x0"):
         env.reset(options={"x0": [0.0, 0.0]})
+
+
+def test_a_run_that_stops_being_finite_terminates_at_its_last_good_state():
+    """The engine's loop ends a run whose state stops being finite and keeps the last good
+    state; the environment terminates there instead of stepping on from inf."""
+    env = gym.make("underact/CartPole-v0").unwrapped
+    x0 = np.array([0.0, 1e300, 0.1, 1e300])  # finite, but its step overflows
+    env.reset(seed=0, options={"x0": x0})
+    obs, _, terminated, _, info = env.step(np.array([0.0]))
+    assert terminated
+    np.testing.assert_array_equal(info["state"], x0)  # the last good state, not inf
+    assert np.all(np.isfinite(obs))

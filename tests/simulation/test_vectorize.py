@@ -207,3 +207,99 @@ def test_each_fallback_runs_lane_by_lane_and_is_named(width, callee, caller, con
     _lane_runner(width, mod.globals[name])(x, y, out, nu)
     np.testing.assert_allclose(out, np.vectorize(caller)(x, y), rtol=1e-15, atol=1e-15)
     assert nu[0] == 0.0
+
+
+# --- per-run rows: what the run loop writes (its samples at an index of each run's own) ----------
+@hook
+def saves_per_run(x, out, meta, n):
+    """Saves x[0] (k + 1) at a sample count of the run's own, every other step or while
+    negative, and stops (a return inside the loop) once past the run's limit meta[1]."""
+    n_saved = int(meta[0])
+    for k in range(n):
+        v = x[0] * (k + 1)
+        if v > meta[1]:
+            meta[2] = k
+            meta[0] = n_saved
+            return
+        out[n_saved, 0] = v
+        out[n_saved, 1] = -v if n_saved == 0 or out[n_saved - 1, 0] != v else 0.0
+        if k % 2 == 0 or v < 0.0:
+            n_saved += 1
+    meta[0] = n_saved
+    meta[2] = n
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+def test_per_run_rows_are_written_at_each_runs_own_index(width):
+    """A per-run row (kind R: a run's row of a table by run) is read and written at an index
+    that differs between lanes, each lane in its own row; a run that returns inside the loop
+    stops writing there. The lane version equals the scalar function run by run, including
+    a block where every lane returns early (the loop then ends) and a partial last block."""
+    mod = LaneModule(width)
+    name, _ = mod.function(saves_per_run, ("a", "r", "r", "ui"))
+    assert mod.fallbacks == []
+    fn = mod.globals[name]
+    ops = lane_ops(width)
+    mbc, minsert = ops["mbc"], ops["minsert"]
+
+    @numba.njit
+    def run_lanes(XL, OUT, META, n, B, nu):
+        for blk in range(XL.shape[0]):
+            b0 = blk * width
+            nb = min(width, B - b0)
+            m = mbc(False)
+            for lane in range(nb):
+                m = minsert(m, lane, True)
+            fn(XL[blk], OUT[b0:b0 + nb], META[b0:b0 + nb], n, m, nu)
+
+    rng = np.random.default_rng(3)
+    B, n = 3 * width + 1, 12  # a last block of one run
+    x = rng.uniform(-1.0, 1.0, size=B)
+    x[:width] = 5.0  # the first block: every run stops at once
+    meta = np.zeros((B, 3))
+    meta[:, 1] = rng.uniform(0.5, 6.0, size=B)
+    want_out, want_meta = np.zeros((B, n + 1, 2)), meta.copy()
+    for b in range(B):
+        saves_per_run(x[b:b + 1], want_out[b], want_meta[b], n)
+    n_blk = -(-B // width)
+    XL = np.zeros((n_blk, 1, width))
+    XL.reshape(n_blk, width)[:, :].flat[:B] = x
+    out, got_meta, nu = np.zeros((B, n + 1, 2)), meta.copy(), np.zeros(1)
+    run_lanes(XL, out, got_meta, n, B, nu)
+    np.testing.assert_array_equal(got_meta, want_meta)
+    np.testing.assert_array_equal(out, want_out)
+    assert len(set(want_meta[:, 0])) > 2 and nu[0] == 0.0  # the indices did differ
+
+
+@hook
+def fills_work(x, w):
+    w[0] = x[0] * 2.0  # outside any varying branch
+    if x[0] > 0.0:
+        w[1] = 1.0  # under one
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+def test_a_work_array_is_stored_in_every_lane_outside_varying_branches(width):
+    """Named as a work array, a lane array is stored in every lane outside a varying branch
+    (even a lane the call's mask leaves out: nothing reads it there) and under the branch's
+    mask inside one; not named, both stores keep to the mask."""
+    ops = lane_ops(width)
+    minsert, mbc = ops["minsert"], ops["mbc"]
+    x = np.ascontiguousarray(np.linspace(-1.0, 1.0, width).reshape(1, width))
+    for work, first_lane_written in (((), False), (("w",), True)):
+        mod = LaneModule(width)
+        name, _ = mod.function(fills_work, ("a", "a"), work=work)
+        fn = mod.globals[name]
+
+        @numba.njit
+        def run(x, w, nu, fn=fn):
+            m = mbc(True)
+            m = minsert(m, 0, False)  # lane 0 is left out
+            fn(x, w, m, nu)
+
+        w = np.full((2, width), -7.0)
+        run(x, w, np.zeros(1))
+        assert bool(w[0, 0] == 2.0 * x[0, 0]) == first_lane_written
+        np.testing.assert_array_equal(w[0, 1:], 2.0 * x[0, 1:])
+        np.testing.assert_array_equal(w[1], np.where((x[0] > 0) & (np.arange(width) > 0),
+                                                     1.0, -7.0))

@@ -1,9 +1,13 @@
-"""The environments: a batch of plants stepped by one compiled RK4 loop over the plant's own
-``rhs`` hook (the physics of :func:`underact.simulate`, not a copy), with the hardware
-effects of the realistic loop as options, behind Gymnasium's ``Env`` and ``VectorEnv``.
+"""The environments: a batch of plants stepped by the engine's own run loop
+(:mod:`underact.simulation.loop`, the kernel :func:`underact.simulate` runs, over the
+plant's own ``rhs`` hook: not a copy), with the hardware effects of the realistic loop as
+options, behind Gymnasium's ``Env`` and ``VectorEnv``.
 
-One control step holds the action for ``1/control_rate`` s and integrates the plant over it
-with RK4 substeps of ``dt``. With ``motor=True`` the action is the amplifier's voltage and
+One control step holds the action for ``1/control_rate`` s (the input of an
+:class:`~underact.elements.external_input.ExternalInput` element) and integrates the plant
+over it with RK4 substeps of ``dt``, each environment from its own time. A state or input
+that stops being finite ends the environment's run at its last good state and terminates
+the episode. With ``motor=True`` the action is the amplifier's voltage and
 the plant's input is the motor's torque (or force) at the current speed, ``k_u (V - k_e
 q_a')``, evaluated at every RK4 stage by the :class:`~underact.elements.dc_motor.DCMotor`
 element's own compiled hook. With ``sensors=True`` the observation is what
@@ -23,6 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..errors import ConfigError
 from ..parts import FASTMATH
+from ..simulation.loop import META_STATUS, META_U_PREV
 
 __all__ = ["UnderactuatedEnv", "UnderactuatedVectorEnv", "ControllerPolicy", "ENV_IDS",
            "register_envs", "make_batch"]
@@ -38,56 +43,81 @@ TASKS = ("balance", "swing-up")
 EPISODE_STEPS = 5000  # 10 s at the default 500 Hz
 CONTROL_WEIGHT = 0.01  # the reward's weight of (u / u_max)^2
 
-_STEPPERS: dict = {}
+_DRIVERS: dict = {}
+_NEVER = 2**62  # a save period no run reaches: an environment keeps no trajectory
 
 
-def _steppers(rhs, apply):  # noqa: C901 (compiled closures over the hooks, built in one place)
-    """The compiled batch stepper for a plant ``rhs`` hook and an input element's ``apply``
-    hook (None: the action is the plant's input), compiled once per process and pair."""
-    key = (rhs, apply)
-    if key in _STEPPERS:
-        return _STEPPERS[key]
+class _Engine:
+    """The engine's loop for n environments: the kernel of the plant with the action as an
+    :class:`~underact.elements.external_input.ExternalInput` (then the motor, where there
+    is one), no controller and no disturbance; its tables, one row per environment; and a
+    driver that runs each environment from its own step (its own time)."""
+
+    def __init__(self, plant, elements: list, n: int, dt: float):
+        from ..disturbances.sine import SineDisturbance
+        from ..elements.external_input import ExternalInput
+        from ..simulation import kernel as K
+
+        els = [ExternalInput(), *elements]
+        none = SineDisturbance()  # amplitude 0: no force
+        spec = K.KernelSpec(plant=type(plant).hooks, disturbance=type(none).hooks,
+                            normal_form=None, controller=None,
+                            elements=tuple(type(e).hooks for e in els))
+        self.kernel = K.build_kernel(spec)
+        nx = plant.n_states
+        blocks = K.Blocks(x=np.zeros((n, nx)), p_plant=np.tile(plant.packed(), (n, 1)),
+                          p_dist=np.tile(none.packed(), (n, 1)),
+                          c=[np.zeros((n, e.n_continuous)) for e in els],
+                          p_elem=[np.tile(e.packed(dt=dt), (n, 1)) for e in els],
+                          d_elem=[np.tile(e.initial_discrete(), (n, 1)) for e in els],
+                          p_obs=[], acc=[])
+        self.LAY, self.X, self.P, self.D, self.ACC = self.kernel.slots.fill(blocks)
+        if self.X.shape[1] != nx:
+            raise ValueError("an environment's loop has no state beside the plant's")
+        self.n_p = int(self.LAY[self.kernel.slots.p_plant])  # the plant's columns of P
+        self.dt = dt
+        self.out_t, self.out_u = np.zeros((n, 2)), np.zeros((n, 2))
+        self.out_X = np.zeros((n, 2, nx))
+        self.META = np.zeros((n, K.N_META))
+        self.run = _driver(self.kernel)
+
+    def reset(self, i: int, x0, p_plant) -> None:
+        """Environment i from state x0 on a plant of packed parameters p_plant, input 0."""
+        self.X[i] = x0
+        self.P[i, :self.n_p] = p_plant
+        self.D[i, 0] = 0.0
+        self.META[i] = 0.0
+
+    def step(self, idx, actions, k0, n: int) -> None:
+        """Environments idx, each from its step k0 for n steps, under their actions."""
+        self.D[idx, 0] = actions
+        self.run(self.X, self.D, self.ACC, self.P, self.LAY, np.asarray(k0, np.int64), n,
+                 self.dt, self.out_t, self.out_X, self.out_u, self.META,
+                 np.asarray(idx, np.int64))
+
+
+def _driver(kernel):
+    """run_one of a kernel for each of the rows idx, from its own step K0[b], on numba's
+    threads (compiled once per process and kernel)."""
+    if kernel.key in _DRIVERS:
+        return _DRIVERS[kernel.key]
     import numba
 
-    if apply is None:
-        @numba.njit(fastmath=FASTMATH)
-        def plant_input(t, a, x, pe):
-            return a
-    else:
-        @numba.njit(fastmath=FASTMATH)
-        def plant_input(t, a, x, pe):
-            c = np.empty(0)
-            return apply(t, a, x, c, c, pe, c)[0]
+    run_one, n_view = kernel.namespace["run_one"], int(kernel.slots.n_view)
 
-    @numba.njit(fastmath=FASTMATH)
-    def step_one(t0, x, a, p, pe, dt, n):
-        k1, k2, k3, k4, s = (np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4))
-        u_last = 0.0
-        for j in range(n):
-            t = t0 + j * dt
-            u = plant_input(t, a, x, pe)
-            u_last = u
-            rhs(t, x, u, 0.0, p, k1)
-            for i in range(4):
-                s[i] = x[i] + 0.5 * dt * k1[i]
-            rhs(t + 0.5 * dt, s, plant_input(t + 0.5 * dt, a, s, pe), 0.0, p, k2)
-            for i in range(4):
-                s[i] = x[i] + 0.5 * dt * k2[i]
-            rhs(t + 0.5 * dt, s, plant_input(t + 0.5 * dt, a, s, pe), 0.0, p, k3)
-            for i in range(4):
-                s[i] = x[i] + dt * k3[i]
-            rhs(t + dt, s, plant_input(t + dt, a, s, pe), 0.0, p, k4)
-            for i in range(4):
-                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        return u_last
+    @numba.njit(nogil=True, fastmath=FASTMATH, parallel=True)
+    def run_each(X, D, ACC, P, LAY, K0, n, dt, OUT_T, OUT_X, OUT_U, META, idx):
+        nX = X.shape[1]
+        for j in numba.prange(idx.shape[0]):
+            b = idx[j]
+            S = np.empty(max(1, LAY[n_view]))
+            work = np.empty((5, nX))
+            run_one(X[b], D[b], ACC[b], P[b], LAY, K0[j], K0[j] + n, dt, _NEVER, OUT_T[b],
+                    OUT_X[b], OUT_U[b], META[b], S, work[0], work[1], work[2], work[3],
+                    work[4])
 
-    @numba.njit(fastmath=FASTMATH, parallel=True)
-    def step_batch(t0, X, A, P, pe, dt, n, U):
-        for j in numba.prange(X.shape[0]):
-            U[j] = step_one(t0[j], X[j], A[j], P[j], pe, dt, n)
-
-    _STEPPERS[key] = step_batch
-    return step_batch
+    _DRIVERS[kernel.key] = run_each
+    return run_each
 
 
 def _wrap(q):
@@ -146,15 +176,12 @@ class _Batch:
                               f"encoders in its registry entry")
         if self.noise_std and not self.sensors:
             raise ConfigError("noise_std: needs sensors=True (the noise is the encoders')")
-        apply = None
-        self.pe = np.zeros(1)
+        elements = []
         if self.motor:
             from ..elements.dc_motor import DCMotor
 
             m = self.entry.motor
-            el = DCMotor(m, compensate_emf=False)
-            apply = el.hooks["apply"]
-            self.pe = np.asarray(el.packed(dt=self.dt), float)
+            elements.append(DCMotor(m, compensate_emf=False))
             # the element turns a command into volts by the nominal k_u; an action in volts
             # is given to it times k_u (the same motor), so that it passes through unchanged
             self.action_scale = m.force_per_volt
@@ -172,7 +199,7 @@ class _Batch:
                                   f"give the action's bound u_max")
         if not (math.isfinite(self.a_max) and self.a_max > 0):
             raise ConfigError(f"u_max: must be finite and > 0, got {self.a_max!r}")
-        self.stepper = _steppers(self.nominal_plant.hooks["rhs"], apply)
+        self.engine = _Engine(self.nominal_plant, elements, self.n, self.dt)
         if self.sensors:
             from ..sensors.lab import LabSensors
 
@@ -181,10 +208,8 @@ class _Batch:
                                      noise_std=(self.noise_std, self.noise_std))
             self.measure = self.sensor.hooks["measure"]
         self.fields = tuple(self.nominal_plant.uncertain_fields)
-        self.X = np.zeros((self.n, 4))
-        self.P = np.tile(self.nominal_plant.packed(), (self.n, 1))
+        self.X = self.engine.X  # the engine's state table, (n, 4): each env's its row
         self.A_prev = np.zeros(self.n)
-        self.U = np.zeros(self.n)
         self.k = np.zeros(self.n, dtype=np.int64)
         self.S_p = [None] * self.n
         self.S_d = [None] * self.n
@@ -197,7 +222,7 @@ class _Batch:
         if self.uncertainty > 0:
             f = rng.uniform(1 - self.uncertainty, 1 + self.uncertainty, size=len(self.fields))
             p = p.perturbed(**dict(zip(self.fields, f.tolist(), strict=True)))
-        self.P[i] = type(self.nominal_plant)(p).packed()
+        p_plant = type(self.nominal_plant)(p).packed()
         if "x0" in options:
             x0 = np.asarray(options["x0"], float)
             if x0.shape != (4,) or not np.all(np.isfinite(x0)):
@@ -207,9 +232,8 @@ class _Batch:
             x0 = rng.uniform(-h, h, size=4) * np.array([0.5, 0.5, 1.0, 0.5])
             if self.task == "swing-up":
                 x0[2] += math.pi
-        self.X[i] = x0
+        self.engine.reset(i, x0, p_plant)
         self.A_prev[i] = 0.0
-        self.U[i] = 0.0
         self.k[i] = 0
         if self.sensors:
             seed = int(rng.integers(0, 2**53))
@@ -237,13 +261,8 @@ class _Batch:
         if self.delay:
             self.A_prev[mask] = a[mask]
         idx = np.flatnonzero(mask)
-        X = np.ascontiguousarray(self.X[idx])
-        U = np.empty(len(idx))
-        t0 = self.k[idx] * self.period
-        self.stepper(t0, X, np.ascontiguousarray(applied[idx] * self.action_scale),
-                     np.ascontiguousarray(self.P[idx]), self.pe, self.dt, self.n_sub, U)
-        self.X[idx] = X
-        self.U[idx] = U
+        self.engine.step(idx, applied[idx] * self.action_scale, self.k[idx] * self.n_sub,
+                         self.n_sub)
         self.k[idx] += 1
 
     def reward(self, i: int, action) -> float:
@@ -254,14 +273,15 @@ class _Batch:
     def terminated(self, i: int) -> bool:
         """Not finite, or (balance) the pendulum beyond ``angle_limit``."""
         x = self.X[i]
-        if not np.all(np.isfinite(x)):
+        if self.engine.META[i, META_STATUS] != 0:  # a state or input stopped being finite
             return True
         return self.task == "balance" and abs(_wrap(x[2])) > self.angle_limit
 
     def info(self, i: int) -> dict:
-        """The true state, the time and the plant's input over the last substep."""
+        """The true state, the time and the plant's input at that state (under the last
+        action)."""
         return {"state": self.X[i].copy(), "t": float(self.k[i] * self.period),
-                "plant_input": float(self.U[i])}
+                "plant_input": float(self.engine.META[i, META_U_PREV])}
 
 
 def _spaces(batch: _Batch):

@@ -622,6 +622,7 @@ def _build_ops(W: int) -> dict:
     ops.update({n: _vector_math(c, isa, n, k) for n, k in MATH_FUNCTIONS.items() if n in have})
     ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
     ops.update(_composite(W, ops))
+    ops.update(_per_run_rows(W, ops))
     return ops
 
 
@@ -723,6 +724,58 @@ def _composite(W: int, ops: dict) -> dict:  # noqa: C901 (one table of composite
         return V_sub(a, V_mul(V_floor(V_div(a, b)), b))
 
     return {"uni": uni, "loadi": loadi, "mstorei": mstorei, "floordiv": floordiv, "mod": mod}
+
+
+def _per_run_rows(W: int, ops: dict) -> dict:  # noqa: C901 (one table of row operations)
+    """Loads and stores of per-run rows: r is a table's rows of the block's runs, lane l its
+    row l (the lanes of m are rows of r), and each lane reads or writes its own row at its
+    own index (the run loop's samples and meta row)."""
+    V_bits, V_lane, V_insert, V_bc, V_mbc = (ops["bits"], ops["lane"], ops["insert"],
+                                             ops["bc"], ops["mbc"])
+    jit = numba.njit(_nrt=False)
+
+    @jit
+    def rload(r, idx, m):
+        """r[l, idx_l] in each lane l of m (0 in the others)."""
+        iv = V_bc(idx)
+        b = V_bits(V_mbc(m))
+        out = V_bc(0.0)
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                out = V_insert(out, lane_, r[lane_, int(V_lane(iv, lane_))])
+        return out
+
+    @jit
+    def rload2(r, i, j, m):
+        """r[l, i_l, j_l] in each lane l of m (0 in the others)."""
+        iv, jv = V_bc(i), V_bc(j)
+        b = V_bits(V_mbc(m))
+        out = V_bc(0.0)
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                out = V_insert(out, lane_, r[lane_, int(V_lane(iv, lane_)),
+                                             int(V_lane(jv, lane_))])
+        return out
+
+    @jit
+    def rstore(r, idx, val, m):
+        """r[l, idx_l] := val_l in each lane l of m."""
+        iv, v = V_bc(idx), V_bc(val)
+        b = V_bits(V_mbc(m))
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                r[lane_, int(V_lane(iv, lane_))] = V_lane(v, lane_)
+
+    @jit
+    def rstore2(r, i, j, val, m):
+        """r[l, i_l, j_l] := val_l in each lane l of m."""
+        iv, jv, v = V_bc(i), V_bc(j), V_bc(val)
+        b = V_bits(V_mbc(m))
+        for lane_ in range(W):
+            if (b >> lane_) & 1:
+                r[lane_, int(V_lane(iv, lane_)), int(V_lane(jv, lane_))] = V_lane(v, lane_)
+
+    return {"rload": rload, "rload2": rload2, "rstore": rstore, "rstore2": rstore2}
 
 
 # --- the machine's limit ------------------------------------------------------------------------

@@ -94,6 +94,8 @@ def python_ops(W: int, count: OpCount) -> dict:
         "load": lambda arr, i: arr[int(i)].copy(),
         "mstore": _mstore,
         "loadi": _loadi, "mstorei": _mstorei,
+        "rload": lambda r, *a: _rload(W, r, *a), "rload2": lambda r, *a: _rload(W, r, *a),
+        "rstore": lambda r, *a: _rstore(W, r, *a), "rstore2": lambda r, *a: _rstore(W, r, *a),
         "uni": _uni,
         "floordiv": lambda a, b: np.floor(_div(bc(a), bc(b))),
         "mod": lambda a, b: bc(a) - np.floor(_div(bc(a), bc(b))) * bc(b),
@@ -148,6 +150,23 @@ def _mstorei(arr, idx, v, m):
     idx, v = _full(idx, n, float), _full(v, n, float)
     for lane in np.flatnonzero(_full(m, n, bool)):
         arr[int(idx[lane]), lane] = v[lane]
+
+
+def _rload(n, r, *args):
+    """r[l, i_l (, j_l)] in each lane l of the mask (the last argument), else 0."""
+    *idx, m = args
+    idx, out = [_full(i, n, float) for i in idx], np.zeros(n)
+    for lane in np.flatnonzero(_full(m, n, bool)):
+        out[lane] = r[(lane, *(int(i[lane]) for i in idx))]
+    return out
+
+
+def _rstore(n, r, *args):
+    """r[l, i_l (, j_l)] := v_l in each lane l of the mask (the last argument)."""
+    *idx, v, m = args
+    idx, v = [_full(i, n, float) for i in idx], _full(v, n, float)
+    for lane in np.flatnonzero(_full(m, n, bool)):
+        r[(lane, *(int(i[lane]) for i in idx))] = v[lane]
 
 
 def _uni(a, m, nu):

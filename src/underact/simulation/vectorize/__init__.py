@@ -31,10 +31,14 @@ construct                              in the lane version
 ``x = e``, ``a, b = f(...)``,          a variable's kind is the join of every value it
 ``x += e``                             is assigned (a tuple unpacks a tuple kind)
 ``arr[i] = e``                         a store into a lane array (masked in a branch)
+``r[i] = e``, ``r[i, j]``              a per-run row (kind R, e.g. a run's samples): each
+                                       lane reads and writes its own row, at an index of
+                                       its own
 ``if c:`` ... ``else:``                uniform c: a branch; varying c: both sides under
                                        masks, a side no lane takes skipped
 ``return e``                           anywhere; under a varying branch it saves e for
-                                       those lanes and retires them
+                                       those lanes and retires them (a loop in which
+                                       every lane has returned ends)
 ``for k in range(a, b, s)``            uniform bounds; a varying bound takes the first
                                        lane's value and flags the block
 ``while c:``                           uniform c only

@@ -25,6 +25,8 @@ class Kind(StrEnum):
     V       a varying float (a ``LaneVec``)
     M       a varying mask (a ``LaneMask``)
     A       a lane array, ``(entries, W)``
+    R       a per-run row (a run's row of a table by run, e.g. its saved samples); in the
+            lane version the block's rows of the table, lane l its row l
     UA      a uniform int array (the layout ``LAY``)
     SHAPE   an array's shape
     NONE    no value
@@ -42,6 +44,7 @@ class Kind(StrEnum):
     V = "v"
     M = "m"
     A = "a"
+    R = "r"
     UA = "ua"
     SHAPE = "shape"
     NONE = "none"

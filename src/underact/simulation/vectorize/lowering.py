@@ -40,7 +40,7 @@ def _is_int_const(node) -> bool:
 
 class _Lowering:
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
-                 lname: str, qualname: str, force_ret=None):
+                 lname: str, qualname: str, work: tuple = ()):
         self.mod = mod
         self.fdef = fdef
         self.g = g
@@ -53,8 +53,10 @@ class _Lowering:
         if len(self.params) != len(kinds):
             raise Unsupported(f"{qualname}: {len(kinds)} arguments for {len(self.params)}")
         self.kinds = dict(zip(self.params, kinds, strict=True))
+        self.work = {w for w in work if self.kinds.get(w) == Kind.A}  # see LaneModule.function
+        if len(self.work) != len(work):
+            raise Unsupported(f"{qualname}: work arrays {work} are not all lane arrays")
         self.ret = None
-        self.force_ret = force_ret  # the return kind an entry of the loop must have
         self.lines: list[str] = []
         self.tmp = 0
         self.needs_uniform: set[str] = set()  # names used in loop bounds and slice bounds
@@ -135,8 +137,8 @@ class _Lowering:
                             self.needs_uniform.add(n.id)
 
     def assign_kind(self, name, k, depth):
-        if name in self.params and self.kinds[name] == Kind.A:
-            if k != Kind.A:
+        if name in self.params and self.kinds[name] in (Kind.A, Kind.R):
+            if k != self.kinds[name]:
                 raise Unsupported(f"{self.qualname}: array argument {name} rebound")
             return
         if name in self.needs_uniform and k in (Kind.I, Kind.V):
@@ -229,8 +231,6 @@ class _Lowering:
 
     def generate(self):
         self.infer()
-        if self.force_ret is not None:
-            self.ret = self.force_ret
         sig = [f"{p}__in" if p in self.entry_uniform else p for p in self.params]
         head = f"def {self.lname}({', '.join(sig + ['_m', '_nu'])}):"
         self.lines = [f"@numba.njit(fastmath={FASTMATH_SOURCE}, _nrt=False)", head,
@@ -319,7 +319,7 @@ class _Lowering:
                 raise Unsupported(f"{self.qualname}: assignment to {type(t).__name__}")
             return cm
         if isinstance(t, ast.Subscript):
-            self.store(t, st.value, ind, cm)
+            self.store(t, st.value, ind, cm, depth)
             return cm
         code, k = self.expr(st.value, ind, cm)
         if isinstance(t, ast.Name):
@@ -341,7 +341,7 @@ class _Lowering:
             code, k = self.expr(binop, ind, cm)
             self.assign(st.target.id, code, k, ind, cm, depth)
         else:
-            self.store(st.target, binop, ind, cm)
+            self.store(st.target, binop, ind, cm, depth)
         return cm
 
     def _s_expr(self, st, ind, cm, depth):
@@ -400,6 +400,9 @@ class _Lowering:
         if has_ret and self.masked_returns:
             inner = self.fresh("_mk")
             self.emit(f"{inner} = V_mand({cm}, _act)", ind + 1)
+            # every lane has returned, or the block goes to the scalar path: the loop ends
+            self.emit(f"if _nu[0] != 0.0 or not V_any({inner}):", ind + 1)
+            self.emit("break", ind + 2)
         self.block(st.body, ind + 1, inner, depth)
         if has_ret:
             cm = self.refresh(cm, ind)
@@ -488,18 +491,51 @@ class _Lowering:
         else:
             self.emit(f"{name} = {code}", ind)
 
-    def store(self, target, value, ind, cm):
+    def store(self, target, value, ind, cm, depth=0):
         arr, ak = self.expr(target.value, ind, cm)
+        whole = depth == 0 and isinstance(target.value, ast.Name) and \
+            target.value.id in self.work  # a work array outside any varying branch
+        if ak == Kind.R:
+            idx = self.row_index(target.slice, ind, cm)
+            val, vk = self.expr(value, ind, cm)
+            val = self.coerce(val, vk, Kind.V, ind)
+            fn = "V_rstore" if len(idx) == 1 else "V_rstore2"
+            self.emit(f"{fn}({arr}, {', '.join(idx)}, {val}, {cm})", ind)
+            return
         if ak != Kind.A or isinstance(target.slice, ast.Slice):
             raise Unsupported(f"{self.qualname}: store into {ak}")
         idx, ik = self.expr(target.slice, ind, cm)
         val, vk = self.expr(value, ind, cm)
         if vk not in UNIFORM | {Kind.I, Kind.V}:
             val = self.coerce(val, vk, Kind.V, ind)
-        if ik in UNIFORM:
-            self.emit(f"V_mstore({arr}, {idx}, {val}, {cm})", ind)
+        if ik in UNIFORM:  # a work array's row in every lane (an index that varies: masked)
+            self.emit(f"V_mstore({arr}, {idx}, {val}, {'True' if whole else cm})", ind)
         else:
             self.emit(f"V_mstorei({arr}, {idx}, {val}, {cm})", ind)
+
+    def row_index(self, node, ind, cm):
+        """The code of each index into a per-run row (one or two; uniform or varying
+        integers)."""
+        if isinstance(node, ast.Slice):
+            raise Unsupported(f"{self.qualname}: a slice of a per-run row")
+        elts = node.elts if isinstance(node, ast.Tuple) else [node]
+        if len(elts) > 2:
+            raise Unsupported(f"{self.qualname}: {len(elts)} indices into a per-run row")
+        out = []
+        for e in elts:
+            code, k = self.expr(e, ind, cm)
+            if k not in (Kind.UI, Kind.I):
+                raise Unsupported(f"{self.qualname}: an index of kind {k} into a per-run row")
+            out.append(code)
+        return out
+
+    def row_load(self, base, node, ind, cm):
+        """The code of a load from a per-run row (None in the inference)."""
+        idx = self.row_index(node, ind, cm)
+        if self.dry:
+            return None
+        fn = "V_rload" if len(idx) == 1 else "V_rload2"
+        return f"{fn}({base}, {', '.join(idx)}, {cm})"
 
     def as_mask(self, code, k):
         if k == Kind.M:
@@ -550,6 +586,8 @@ class _Lowering:
 
     def _e_subscript(self, node, ind, cm):
         base, vk = self.expr(node.value, ind, cm)
+        if vk == Kind.R:  # a gather of each lane's entry of its own row
+            return self.row_load(base, node.slice, ind, cm), Kind.V
         if isinstance(node.slice, ast.Slice):
             if vk != Kind.A or node.slice.step is not None:
                 raise Unsupported(f"{self.qualname}: slice of {vk}")
@@ -562,9 +600,8 @@ class _Lowering:
         if vk == Kind.A:
             if ik not in UNIFORM | VARYING:
                 raise Unsupported(f"{self.qualname}: index of kind {ik}")
-            if ik in UNIFORM:
-                return f"V_load({base}, {idx})", Kind.V
-            return f"V_loadi({base}, {idx}, {cm})", Kind.V
+            load = f"V_load({base}, {idx})" if ik in UNIFORM else f"V_loadi({base}, {idx}, {cm})"
+            return load, Kind.V
         if vk in (Kind.SHAPE, Kind.UA):
             if ik not in UNIFORM:
                 raise Unsupported(f"{self.qualname}: varying index into {vk}")
@@ -722,16 +759,10 @@ class _Lowering:
             self.emit(f"{r} = {'V_mbc(False)' if rk == 'm' else 'V_bc(0.0)'}", ind)
         vals = []
         for code, ak in args:
-            if ak == Kind.A:
-                vals.append(f"{code}[:, {lane}]")
-            elif ak == Kind.I:
-                vals.append(f"int(V_lane({code}, {lane}))")
-            elif ak == Kind.V:
-                vals.append(f"V_lane({code}, {lane})")
-            elif ak == Kind.M:
-                vals.append(f"V_mlane({code}, {lane})")
-            elif ak in UNIFORM:
+            if ak in UNIFORM:
                 vals.append(code)
+            elif ak in _LANE_ARG:  # the lane's own value (its column, its row)
+                vals.append(_LANE_ARG[ak].format(c=code, lane=lane))
             else:
                 raise Unsupported(f"{self.qualname}: per-lane argument of kind {ak}")
         self.emit(f"for {lane} in range(W):", ind)
@@ -751,6 +782,11 @@ class _Lowering:
         if isinstance(k, tuple):
             return "(" + ", ".join(res) + ",)", k
         return res[0], k
+
+
+# a varying argument of a scalar hook called lane by lane: the lane's value
+_LANE_ARG = {Kind.A: "{c}[:, {lane}]", Kind.R: "{c}[{lane}]", Kind.I: "int(V_lane({c}, {lane}))",
+             Kind.V: "V_lane({c}, {lane})", Kind.M: "V_mlane({c}, {lane})"}
 
 
 # the visitor's dispatch: one entry per construct of the package docstring's table

@@ -89,13 +89,15 @@ class LaneModule:
             self.vectorized.append(vectorized)
 
     def function(self, func, kinds: tuple, *, source: str | None = None,
-                 globals_: dict | None = None, name: str | None = None, returns=None):
+                 globals_: dict | None = None, name: str | None = None,
+                 work: tuple = ()):
         """The lane version of ``func`` (a numba dispatcher or Python function) for argument
-        kinds ``kinds``: (its name, its return kind). ``returns`` fixes the return kind (an
-        entry of the loop returns varying values even where a part returns constants).
+        kinds ``kinds``: (its name, its return kind). ``work`` names lane-array arguments
+        whose entries no lane reads once it has returned (work arrays): a store into one
+        outside any varying branch writes every lane, unmasked.
         Raises Unsupported."""
         py = getattr(func, "py_func", func)
-        key = (id(py), tuple(kinds))
+        key = (id(py), tuple(kinds), tuple(work))
         sh = self.shared
         if key in sh.functions:
             lname, ret, _ = sh.functions[key]
@@ -121,18 +123,22 @@ class LaneModule:
         sh.functions[key] = (placeholder, None, py)  # recursion guard
         n_fb, n_used = len(self.fallbacks), len(self.used)
         try:
-            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__, returns)
+            low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__,
+                            work=tuple(work))
             src, ret = low.generate()
         except Exception:
             del sh.functions[key]
             raise
-        lname = f"{base}__{_digest(src, kinds, returns, self.width)}"
+        lname = f"{base}__{_digest(src, kinds, None, self.width)}"  # None: the names as before
         src = src.replace(f"def {placeholder}(", f"def {lname}(")
         sh.functions[key] = (lname, ret, py)
         if lname not in sh.info:
             callees = tuple(self.used[n_used:])
             own = tuple(self.fallbacks[n_fb:])
-            label = f"{py.__module__}.{py.__qualname__}" if py.__module__ else ""
+            # the run loop and a kernel's own functions are not parts' hooks
+            machinery = py.__globals__.get("__kernel_machinery__", False)
+            label = f"{py.__module__}.{py.__qualname__}" if py.__module__ and not machinery \
+                else ""
             sh.info[lname] = (src, own, label, callees)
             exec(compile(src, f"<lane version of {py.__qualname__}>", "exec"), sh.ns)
         self._use(lname)
