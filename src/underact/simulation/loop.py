@@ -84,19 +84,18 @@ def run_one(  # noqa: C901, PLR0912 (the RK4 step kept whole: its machine code, 
         return
     nX = X.shape[0]
     n_saved = int(meta[META_N_SAVED])
-    if k_start == 0:
+    if k_start == 0:  # (a run starts with nothing saved: n_saved is 0)
         u_cmd, u, flag, st = rhs(0, 0.0, X, k1, LAY, True, P, D, S)
         if st == 0 and not is_finite(u):
             st = STATUS_NONFINITE
+        u_prev = u if st == 0 else 0.0
+        save(out_t, out_X, out_u, n_saved, 0.0, X, u_prev)
+        n_saved += 1
         if st != 0:  # the initial state fails: the run is its one sample
-            save(out_t, out_X, out_u, 0, 0.0, X, 0.0)
             meta[META_STATUS] = st
-            finish(meta, 0, 1, 0.0)
+            finish(meta, 0, n_saved, u_prev)
             return
-        save(out_t, out_X, out_u, 0, 0.0, X, u)
-        n_saved = 1
         observe_start(ACC, P, LAY, X, u, u_cmd, flag)
-        u_prev = u
     else:  # a later chunk: stage 1 again at the step it starts from (no sampling)
         u_cmd, u, flag, st = rhs(k_start, k_start * dt, X, k1, LAY, False, P, D, S)
         u_prev = meta[META_U_PREV]
