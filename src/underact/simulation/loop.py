@@ -1,11 +1,13 @@
 """The run loop, written once: classical fixed-step RK4 of one run over the hooks.
 
-:func:`run_one` is plain Python. It is the only source of the loop: the kernel factory
-(:mod:`underact.simulation.kernel`) pastes its text into each generated kernel module,
-where numba compiles it as it stands (the scalar path), and hands the same function to the
-vectorizer (:mod:`underact.simulation.vectorize`), which rewrites it to run W runs in SIMD
-lanes (the lane path), as it does the parts' hooks. A change to how a run integrates, saves
-or stops is made here and reaches both paths.
+:func:`run_one` (with its helpers :func:`save` and :func:`finish`) is plain Python. It is
+the only source of the loop: the kernel factory (:mod:`underact.simulation.kernel`) pastes
+its text into each generated kernel module, where numba compiles it as it stands (the
+scalar path), and hands the same function to the vectorizer
+(:mod:`underact.simulation.vectorize`), which rewrites it to run W runs in SIMD lanes (the
+lane path), as it does the parts' hooks. The Gymnasium environments (:mod:`underact.envs`)
+run it too. A change to how a run integrates, saves or stops is made here and reaches
+every one of them.
 
 The loop calls four functions that the factory generates per combination of parts, into
 the same module: they make the parts' views of the tables and call the parts' hooks.
