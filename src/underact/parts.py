@@ -37,6 +37,7 @@ generated and compiled per combination of part types, and calls the hooks above.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections import namedtuple
@@ -49,7 +50,7 @@ from .errors import ConfigError
 
 __all__ = ["Hooks", "HookSpec", "CONTRACT", "pack", "pack_values", "layout", "field_index",
            "Plant", "NormalForm", "Controller", "Element", "Sensor", "Observer", "Disturbance",
-           "check_real", "sample_steps", "FASTMATH", "hook", "wrap_pi", "TWO_PI",
+           "check_real", "sample_steps", "FASTMATH", "hook", "wrap_pi", "wrap_angles", "TWO_PI",
            "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED",
            "STATUS_CONTROLLER"]
 
@@ -110,6 +111,12 @@ def _wrap_pi(v):
 
 
 wrap_pi = hook(_wrap_pi)
+
+
+def wrap_angles(q):
+    """Angles q (a number or an array) in (-pi, pi], in numpy: for code outside the kernels
+    (the environments' observations, a software-in-the-loop run's verdict)."""
+    return np.pi - np.mod(np.pi - q, 2.0 * np.pi)
 
 
 @dataclass(frozen=True)
@@ -206,11 +213,13 @@ class Hooks:
         return self.functions[name]
 
 
+@functools.cache
 def layout(label: str, names: tuple[str, ...]):
     """Index constants of a packed layout: ``layout("P", ("m", "l")).l == 1``.
 
     A namedtuple of ints (numba reads a global namedtuple as compile-time constants):
-    ``lay._fields`` are the names, ``len(lay)`` the size.
+    ``lay._fields`` are the names, ``len(lay)`` the size. Made once per label and names (a
+    new namedtuple class costs about 0.3 ms, which every ``packed()`` of a dataclass paid).
     """
     if len(set(names)) != len(names):
         raise ValueError(f"{label}: duplicate names in a packed layout")

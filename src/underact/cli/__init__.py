@@ -10,6 +10,7 @@ asks whether an option was *given* (``args.given``) instead of comparing it with
     underact run SCENARIO [--controller NAME|FILE] [--loop ideal|rig] ...   one run
     underact compare | analyze | montecarlo | rerun | robustness | roa | tune ...   studies
     underact hardware-check [SCENARIO...]            the realistic loop, on both physics
+    underact export DESIGN --out DIR [--check]       the design as C99 for the rig, proven
     underact list | cache | bench                    what is registered, the kernel cache, speed
 """
 
@@ -22,7 +23,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..errors import ConfigError, UnderactError
-from . import hardware, info, run, studies  # noqa: F401  (each registers its commands)
+from . import export, hardware, info, run, studies  # noqa: F401  (each registers its commands)
 from ._common import COMMANDS, _Parser, resolve_defaults
 from ._tables import format_table
 
@@ -30,7 +31,7 @@ __all__ = ["main", "format_table", "build_parser", "COMMANDS"]
 
 # the order of the commands in ``underact --help``
 ORDER = ("reproduce", "run", "compare", "tune", "analyze", "montecarlo", "rerun", "robustness",
-         "hardware-check", "roa", "list", "cache", "bench")
+         "hardware-check", "export", "roa", "list", "cache", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

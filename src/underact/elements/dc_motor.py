@@ -88,8 +88,11 @@ _P = layout("DCMotor", ("k_u_nom", "k_e_nom", "k_u", "k_e", "v_max", "compensate
 
 
 @hook
-def _apply(t, u, x, c, d, p, dc):
-    qd = x[int(p[_P.iv])]
+def _volts(u, qd, p):
+    """The amplifier's command for force or torque ``u`` at speed ``qd``: (volts, flag),
+    u / k_u + k_e qd through the nominal motor (the back-EMF compensated), clipped to
+    +-v_max (flag 1 where it clips). An exported controller runs this on its velocity
+    estimate."""
     v = u / p[_P.k_u_nom]
     if p[_P.compensate] != 0.0:
         v += p[_P.k_e_nom] * qd
@@ -101,6 +104,13 @@ def _apply(t, u, x, c, d, p, dc):
     elif v < -vm:
         v = -vm
         flag = 1.0
+    return v, flag
+
+
+@hook
+def _apply(t, u, x, c, d, p, dc):
+    qd = x[int(p[_P.iv])]
+    v, flag = _volts(u, qd, p)
     return p[_P.k_u] * (v - p[_P.k_e] * qd), flag
 
 

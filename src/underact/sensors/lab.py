@@ -94,27 +94,36 @@ def _velocity(exact, v_true, started, fa, fb, v_prev, r, r_prev):
 
 
 @hook
+def _update(d, p, ra, ru, va, vu):
+    """One sample of the readings ra, ru (q_a, q_u): the velocity filters' step, and d the
+    measured state [ra, v_a, ru, v_u], started, the clean estimates (va, vu: the true
+    velocities, taken by an axis whose filter is off). An exported controller runs this on
+    its encoder readings."""
+    started = d[4] != 0.0
+    # d[0], d[2] still hold the previous readings, d[5], d[6] the previous clean estimates
+    d[5] = _velocity(p[_P.exact_a], va, started, p[_P.fa_a], p[_P.fb_a], d[5], ra, d[0])
+    d[6] = _velocity(p[_P.exact_u], vu, started, p[_P.fa_u], p[_P.fb_u], d[6], ru, d[2])
+    d[1] = d[5]
+    d[3] = d[6]
+    d[0] = ra
+    d[2] = ru
+    d[4] = 1.0
+
+
+@hook
 def _measure(k, t, x, d, p):
     m = int(p[_P.steps])
     if k % m != 0:
         return
     j = k // m  # the sample index
     seed = int(p[_P.seed])
-    started = d[4] != 0.0
     ra = _read(x[0], p[_P.res_a], p[_P.bias_a], p[_P.std_a], seed, j, 0)
     ru = _read(x[2], p[_P.res_u], p[_P.bias_u], p[_P.std_u], seed, j, 1)
-    # d[0], d[2] still hold the previous readings, d[5], d[6] the previous clean estimates
-    d[5] = _velocity(p[_P.exact_a], x[1], started, p[_P.fa_a], p[_P.fb_a], d[5], ra, d[0])
-    d[6] = _velocity(p[_P.exact_u], x[3], started, p[_P.fa_u], p[_P.fb_u], d[6], ru, d[2])
-    d[1] = d[5]
-    d[3] = d[6]
+    _update(d, p, ra, ru, x[1], x[3])
     if p[_P.vstd_a] != 0.0:  # the estimates' own noise: channels 2 and 3
         d[1] += p[_P.vstd_a] * _normal(seed, j, 2)
     if p[_P.vstd_u] != 0.0:
         d[3] += p[_P.vstd_u] * _normal(seed, j, 3)
-    d[0] = ra
-    d[2] = ru
-    d[4] = 1.0
 
 
 def tustin_velocity_coefficients(bandwidth: float, period: float) -> tuple[float, float]:

@@ -19,8 +19,8 @@ the same module: they make the parts' views of the tables and call the parts' ho
 ``ctrl_check(X, P, LAY)``                          the controller's ``check`` of its state
                                                    (0 without a controller)
 ``observe_start(ACC, P, LAY, X, u, u_cmd, flag)``  every observer's ``start`` at t = 0
-``observe_update(ACC, P, LAY, t, dt, X, u,         every observer's ``update`` after an
-u_cmd, flag)``                                     accepted step; True: the run stops
+``observe_update(ACC, P, LAY, t, dt, X, u,``       every observer's ``update`` after an
+``u_cmd, flag)``                                   accepted step; True: the run stops
 =================================================  ==========================================
 
 The joint state is ``X = [x (plant), w (controller), c (elements)]``. The stage-1

@@ -13,7 +13,28 @@ from ..lanes import lane_ops
 from .kinds import Kind, Unsupported
 from .lowering import _Lowering
 
-__all__ = ["LaneModule"]
+__all__ = ["LaneModule", "read_hook"]
+
+
+def read_hook(py, *, source: str | None = None, globals_: dict | None = None):
+    """A hook's Python function as a reader of its source sees it: (its ``def`` as a syntax
+    tree, the names it reads, as its module and closure bind them, and its source). The
+    vectorizer and the C translator (:mod:`underact.export.translate`) both start here.
+    Raises Unsupported where there is no source or no function in it."""
+    if source is None:
+        try:
+            source = textwrap.dedent(inspect.getsource(py))
+        except (OSError, TypeError) as exc:
+            raise Unsupported(f"no source for {py.__qualname__}") from exc
+    g = dict(py.__globals__) if globals_ is None else globals_
+    if py.__closure__:
+        g.update({n: c.cell_contents for n, c in
+                  zip(py.__code__.co_freevars, py.__closure__, strict=True)})
+    tree = ast.parse(source)
+    fdef = next((n for n in tree.body if isinstance(n, ast.FunctionDef)), None)
+    if fdef is None:
+        raise Unsupported(f"no function definition in the source of {py.__qualname__}")
+    return fdef, g, source
 
 
 class _Shared:
@@ -105,19 +126,7 @@ class LaneModule:
                 raise Unsupported(f"{py.__qualname__}: recursion")
             self._use(lname)
             return lname, ret
-        if source is None:
-            try:
-                source = textwrap.dedent(inspect.getsource(py))
-            except (OSError, TypeError) as exc:
-                raise Unsupported(f"no source for {py.__qualname__}") from exc
-        g = dict(py.__globals__) if globals_ is None else globals_
-        if py.__closure__:
-            g.update({n: c.cell_contents for n, c in
-                      zip(py.__code__.co_freevars, py.__closure__, strict=True)})
-        tree = ast.parse(source)
-        fdef = next((n for n in tree.body if isinstance(n, ast.FunctionDef)), None)
-        if fdef is None:
-            raise Unsupported(f"no function definition in the source of {py.__qualname__}")
+        fdef, g, _ = read_hook(py, source=source, globals_=globals_)
         base = name or (py.__name__.lstrip("_") or "f")
         placeholder = f"{base}__LANE"
         sh.functions[key] = (placeholder, None, py)  # recursion guard
