@@ -28,11 +28,11 @@ N = 200_000
 
 _TIMERS = '''
 @numba.njit(_nrt=False)
-def t_rhs(n, X, dX, LAY, pp, pd, pnf, pc, z, sc, NU):
+def t_rhs(n, X, dX, LAY, P, D, S, NU):
     m = V_mbc(True)
     acc = V_bc(0.0)
     for i in range(n):
-        a, b, c, d = RHS(i, 0.001, X, dX, LAY, False, pp, pd, pnf, pc, z, sc, m, NU)
+        a, b, c, d = RHS(i, 0.001, X, dX, LAY, False, P, D, S, m, NU)
         acc = V_add(acc, a)
     return V_lane(acc, 0)
 
@@ -74,8 +74,12 @@ def t_math(n):
 '''
 
 
-def _one(g, prefix):
-    names = [k for k in g if k.startswith(prefix) and not k.endswith("LANE")]
+def _one(g, prefix, first_arg=None):
+    """The lane module's one function named ``prefix<digest>`` (whose first argument is
+    ``first_arg`` where two share the prefix: the kernel's rhs and the plant's)."""
+    names = [k for k in g if k.startswith(prefix) and not k.endswith("LANE")
+             and (first_arg is None
+                  or getattr(g[k], "py_func", g[k]).__code__.co_varnames[0] == first_arg)]
     if len(names) != 1:
         raise SystemExit(f"profile_lanes: expected one lane function {prefix}*, got {names}")
     return g[names[0]]
@@ -108,25 +112,25 @@ def main() -> int:
     lk = captured["kernel"]
     mod = sys.modules[f"underact_lanes_{lk.key}"]
     g = mod.__dict__
-    g.update(RHS=_one(g, "rhs_L__"), LAW=_one(g, "law__"), PLANT=_one(g, "rhs__"),
+    g.update(RHS=_one(g, "rhs__", "k"), LAW=_one(g, "law__"), PLANT=_one(g, "rhs__", "t"),
              TO_NORMAL=_one(g, "to_normal__"), IN_DOMAIN=_one(g, "in_domain__"))
     exec(compile(_TIMERS, "<profile_lanes timers>", "exec"), g)
     XL, DL, ACCL, PL, LAY = captured["args"][:5]
     s = lk.slots
     X, P = XL[0].copy(), PL[0].copy()
     dX, NU = np.zeros_like(X), np.zeros(1)
-    S_ = np.zeros((LAY[s.n_scratch], W))
+    S_ = np.zeros((max(1, LAY[s.n_view]), W))
 
     def view(lo, hi, A):
         return A[(0 if lo is None else LAY[lo]):LAY[hi]]
 
-    pp, pd = view(None, s.p_plant, P), view(s.p_plant, s.p_dist, P)
+    pp = view(None, s.p_plant, P)
     pnf, pc = view(s.p_dist, s.p_nf, P), view(s.p_nf, s.p_ctrl, P)
     z, sc = view(None, s.nz, S_), view(s.nz, s.n_scratch, S_)
     nx, nw = LAY[s.x_end], LAY[s.w_end]
     x, w, dw = X[:nx], X[nx:nw], dX[nx:nw]
     rows = [("right-hand side (normal form + law + plant)",
-             _timed(g["t_rhs"], X, dX, LAY, pp, pd, pnf, pc, z, sc, NU)),
+             _timed(g["t_rhs"], X, dX, LAY, P, DL[0].copy(), S_, NU)),
             ("finite-time law, RBF 81 nodes", _timed(g["t_law"], x, z, w, pc, dw, sc, NU)),
             ("normal form z = T(x) and its domain", _timed(g["t_nf"], x, pnf, z, NU)),
             ("plant right-hand side (rotary pendulum)", _timed(g["t_plant"], x, pp, dX[:nx],

@@ -1,5 +1,10 @@
 """Benchmark of the compiled engine against what a user would use instead.
 
+The alternatives: the yardstick (:mod:`underact.yardstick`, the same loop as plain numba,
+what a user writes instead of installing underact), a vectorised numpy RK4, SciPy's
+``solve_ivp`` and python-control. The Gymnasium environments are timed too
+(:func:`env_rates`).
+
 The closed loop is fixed so that figures stay comparable: qube-servo-2, the ``paper-1``
 initial state, plant parameters random within +-20 % (seeded), the repaired design with a
 fixed (``tuned-nominal``) and the 3^4 = 81-node RBF (86 states), no early exit on
@@ -37,7 +42,7 @@ from .registry import plant_entry, random_plants
 from .simulation.reference import ReferenceFiniteTime
 from .simulation.simulate import simulate
 
-__all__ = ["run_benchmark", "MethodResult", "numpy_batch_rk4", "format_report"]
+__all__ = ["run_benchmark", "MethodResult", "numpy_batch_rk4", "format_report", "env_rates"]
 
 
 @dataclass
@@ -219,6 +224,69 @@ def _engine(name, plants, ctrl, x0, *, t_final, dt, lanes, log):
                                     f"diverged"), steal
 
 
+def _yardstick(plants, ctrl, x0, *, t_final, dt, engine, log) -> MethodResult:
+    """The plain numba loop of :mod:`underact.yardstick` on the same batch: compiled on a
+    short run first (its compile is not timed, as the engine's is not), then timed; its
+    stopped runs are compared with the engine's diverged ones, run by run."""
+    from .yardstick import yardstick_batch
+
+    k = min(len(plants), 4)
+    t0 = time.perf_counter()
+    yardstick_batch(plants[:k], ctrl, x0[:k], t_final=dt, dt=dt)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _, steps = yardstick_batch(plants, ctrl, x0, t_final=t_final, dt=dt)
+    wall = time.perf_counter() - t0
+    n = int(round(t_final / dt))
+    same = bool(np.array_equal(steps < n, np.asarray(engine["diverged"], bool)))
+    log(f"  {wall:.2f} s, {steps.sum() / wall:.3g} step·runs/s (compile {compile_s:.1f} s)")
+    return MethodResult("yardstick", wall, t_final, float(steps.sum()) / wall,
+                        runs=len(plants),
+                        note=f"plain numba, prange; {int((steps < n).sum())} stopped, "
+                             f"{'the' if same else 'NOT the'} engine's diverged runs; "
+                             f"compile {compile_s:.0f} s")
+
+
+ENV_IDS = ("underact/RotaryPendulum-v0", "underact/CartPole-v0")
+
+
+def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=print) -> list:
+    """Env-steps per second of ``gymnasium.make_vec`` on the balance environments, as a
+    reinforcement-learning user runs them: ``num_envs`` in ``sizes``, random actions (seeded,
+    uniform over the action space), autoreset included, for about ``seconds`` each after one
+    warm-up step (the compile). An env-step is one control period (1/500 s by default: 20
+    RK4 substeps of dt = 1e-4 s). An empty list where gymnasium is not installed."""
+    try:
+        import gymnasium
+
+        from .envs import register_envs
+    except ImportError:
+        log("environments: gymnasium is not installed (pip install 'underact[envs]')")
+        return []
+    register_envs()
+    rows = []
+    for env_id in ENV_IDS:
+        for n in sizes:
+            env = gymnasium.make_vec(env_id, num_envs=int(n),
+                                     vectorization_mode="vector_entry_point")
+            env.reset(seed=seed)
+            rng = np.random.default_rng(seed)
+            hi = env.single_action_space.high
+            env.step(rng.uniform(-hi, hi, size=(n, 1)))
+            steps = ended = 0
+            t0 = time.perf_counter()
+            while steps < 5 or time.perf_counter() - t0 < seconds:
+                _, _, term, trunc, _ = env.step(rng.uniform(-hi, hi, size=(n, 1)))
+                ended += int(np.sum(term | trunc))
+                steps += 1
+            wall = time.perf_counter() - t0
+            env.close()
+            rows.append({"env": env_id, "num_envs": int(n), "steps": steps, "wall_s": wall,
+                         "env_steps_per_s": n * steps / wall, "episodes_ended": ended})
+            log(f"  {env_id} x {n}: {n * steps / wall:.3g} env-steps/s")
+    return rows
+
+
 def _step_operations(plants, ctrl, x0, dt: float, width: int) -> dict:
     """FLOPs and math calls per run and RK4 step, counted on the lane kernel's code run as
     Python (20 steps of one block)."""
@@ -236,24 +304,26 @@ def _step_operations(plants, ctrl, x0, dt: float, width: int) -> dict:
 
 def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
                   wall_cap: float = 20.0, seed: int = 0, memory: bool = True,
-                  lanes: int | None = None, cold: bool = True, log=print) -> dict:
+                  lanes: int | None = None, cold: bool = True, envs=(64, 1024),
+                  log=print) -> dict:
     """Run every method once, in this process; return the report dict (see ``format_report``).
 
     ``lanes``: the engine's lane width (None: the widest here; 1: the scalar path only).
     ``cold``: compile into a fresh cache directory (the compile and cache-load times are then
-    those of an empty cache), else use the user's cache.
+    those of an empty cache), else use the user's cache. ``envs``: the batch sizes of
+    :func:`env_rates` (empty: the environments are not timed).
     """
     from .simulation.lanes import lane_support
-    from .simulation.simulate import _lane_width
+    from .simulation.simulate import engine_width
 
     support = lane_support()
-    width = _lane_width(lanes, max(runs, support.width))  # the lanes even for a few runs
+    width = engine_width(lanes, max(runs, support.width))  # the lanes even for a few runs
     cache = tempfile.TemporaryDirectory(prefix="underact-bench-") if cold else None
     old_cache = os.environ.get("UNDERACT_CACHE_DIR")
     if cache is not None:
         os.environ["UNDERACT_CACHE_DIR"] = cache.name
     try:
-        return _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log)
+        return _run(runs, t_final, dt, wall_cap, seed, memory, width, support, envs, log)
     finally:
         if cache is not None:
             if old_cache is None:
@@ -263,7 +333,7 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
             cache.cleanup()
 
 
-def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict:
+def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, envs, log) -> dict:
     from .simulation.lanes import fp64_peak
 
     nominal, ctrl, plants, x0 = _setup(runs, seed)
@@ -289,6 +359,9 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict
     wall = time.perf_counter() - t0
     results.append(MethodResult("engine-single", wall, t_final,
                                 float(round(single["t_reached"][0] / dt)) / wall))
+    log("yardstick (plain numba) ...")
+    results.append(_yardstick(plants, ctrl, x0, t_final=t_final, dt=dt,
+                              engine=batches[paths[0][0]], log=log))
     log("numpy-batch ...")
     sim, wall, _ = numpy_batch_rk4(plants, ctrl, x0, t_final=t_final, dt=dt, wall_cap=wall_cap)
     results.append(MethodResult("numpy-batch", wall, sim, runs * sim / dt / wall, runs=runs))
@@ -301,6 +374,7 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict
         results.append(MethodResult(name, wall, sim, sim / dt / wall,
                                     note="rtol 1e-8" + (", capped" if sim < t_final else "")))
     engine_rate = results[0].step_runs_per_s
+    yard = next(r for r in results if r.name == "yardstick")
     for r in results:
         r.ratio_to_engine = r.step_runs_per_s / engine_rate
     import numba
@@ -327,6 +401,9 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict
         "lane_speedup": (results[0].step_runs_per_s / results[1].step_runs_per_s
                          if width > 1 else None),
         "lane_outcomes": same,
+        # every engine path against the plain numba loop, same batch, same process
+        "yardstick_ratio": {r.name: r.step_runs_per_s / yard.step_runs_per_s
+                            for r in results if r.name in ("engine-lanes", "engine-scalar")},
         "compile_s": compile_s, "cache_load_s": load_s,
         "steal_percent": steal,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -338,6 +415,9 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, log) -> dict
         report["fraction_of_peak"] = {
             r.name: ops["flops_per_step"] * r.step_runs_per_s / peak["flops_per_s"]
             for r in results if r.name in ("engine-lanes", "engine-scalar")}
+    if envs:
+        log("environments (gymnasium.make_vec, random actions) ...")
+        report["envs"] = env_rates(envs, seconds=min(2.0, wall_cap), seed=seed, log=log)
     if memory:
         log("memory of a 10 000-run batch ...")
         report["memory_10k_runs_mib"] = _memory_10k()
@@ -413,6 +493,10 @@ def format_report(report: dict) -> str:
         lines.append(f"lanes / scalar: {report['lane_speedup']:.2f}x step·runs/s; same "
                      f"diverged runs: {'yes' if o['diverged_equal'] else 'NO'}, same settled "
                      f"runs: {'yes' if o['settled_equal'] else 'NO'}")
+    ys = report.get("yardstick_ratio")
+    if ys:
+        lines.append("against the yardstick (plain numba, the same loop): "
+                     + ", ".join(f"{k} {v:.2f}x" for k, v in ys.items()))
     for name in report["compile_s"]:
         load = report["cache_load_s"].get(name)
         lines.append(f"{name}: compile {report['compile_s'][name]:.1f} s (empty cache), "
@@ -433,6 +517,10 @@ def format_report(report: dict) -> str:
     lines.append(f"peak RSS {report['peak_rss_mib']:.0f} MiB"
                  + "".join(f"; CPU steal by the host during {k}: {v:.0f} %"
                            for k, v in steal.items() if v is not None))
+    for e in report.get("envs", []):
+        lines.append(f"environment {e['env']} x {e['num_envs']}: {e['env_steps_per_s']:.3g} "
+                     f"env-steps/s (random actions, {e['episodes_ended']} episodes ended and "
+                     f"reset in {e['steps']} steps)")
     if "memory_10k_runs_mib" in report:
         lines.append(f"10 000 runs without trajectories: +{report['memory_10k_runs_mib']:.0f} MiB")
     return "\n".join(lines)

@@ -1,6 +1,7 @@
 """Guards of the CLI: nothing is ignored, nothing half-written, unstable gains are named."""
 
 import dataclasses
+import re
 
 import pytest
 
@@ -106,7 +107,23 @@ def test_bench_quick_is_small(monkeypatch):
     monkeypatch.setattr("underact.bench.run_benchmark", fake)
     assert main(["bench", "--quick"]) == 130
     assert seen["runs"] == 20 and seen["t_final"] == 1.0 and seen["wall_cap"] == 1.5
-    assert seen["memory"] is False
+    assert seen["memory"] is False and seen["envs"] == (64,)
+
+
+def test_bench_runs_end_to_end(capsys):
+    """The command itself, not a stand-in: a tiny benchmark prints its table and ratio
+    (it once failed at its first line on a renamed helper, which the test above cannot see)."""
+    assert main(["bench", "--runs", "4", "--t-final", "0.02", "--wall-cap", "0.2", "--warm",
+                 "--envs", "8"]) == 0
+    out = capsys.readouterr().out
+    for method in ("engine-scalar", "engine-single", "yardstick", "numpy-batch",
+                   "solve_ivp-RK45", "python-control"):
+        assert re.search(rf"^{method}\s+[0-9.]+\s", out, re.M), method
+    for env_id in ("RotaryPendulum", "CartPole"):
+        assert re.search(rf"^environment underact/{env_id}-v0 x 8: [0-9.e+]+ env-steps/s", out,
+                         re.M), env_id
+    assert re.search(r"^against the yardstick \(plain numba, the same loop\): .*"
+                     r"engine-scalar [0-9.]+x", out, re.M)
 
 
 def test_interrupted_compare_keeps_the_complete_runs(tmp_path, monkeypatch, capsys):

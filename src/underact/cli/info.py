@@ -97,8 +97,8 @@ def _options_bench(sp) -> None:
                     help="skip the 10 000-run memory measurement")
     sp.add_argument("--quick", action="store_true",
                     help="a smoke run in under 20 s once compiled: 20 runs of 1 s, a 1.5 s cap "
-                         "per alternative, no memory probe (overrides --runs, --t-final, "
-                         "--wall-cap, --no-memory)")
+                         "per alternative, no memory probe, the environments at 64 only "
+                         "(overrides --runs, --t-final, --wall-cap, --no-memory, --envs)")
     sp.add_argument("--lanes", type=_lanes_arg, default=None,
                     help="the engine's SIMD lanes: 4 or 8 runs per vector, or 1 for the scalar "
                          "path alone (default: the widest this machine runs, timed side by "
@@ -106,20 +106,25 @@ def _options_bench(sp) -> None:
     sp.add_argument("--warm", action="store_true",
                     help="use the kernel cache as it is (default: compile into a fresh one, "
                          "so that compile and cache-load times are those of an empty cache)")
+    sp.add_argument("--envs", type=_positive_int("--envs"), nargs="*", default=[64, 1024],
+                    metavar="N", help="time the Gymnasium environments (gymnasium.make_vec, "
+                    "random actions) at these numbers of environments; none: skip them "
+                    "(default: 64 1024)")
     sp.add_argument("--json", default=None, metavar="FILE", help="also write the numbers here")
 
 
 @command("bench", _options_bench,
-         help="benchmark the engine against numpy, solve_ivp and python-control on the same closed "
-              "loop")
+         help="benchmark the engine against a plain-numba yardstick, numpy, solve_ivp and "
+              "python-control on the same closed loop, and the Gymnasium environments")
 def cmd_bench(args) -> int:
     from ..bench import format_report, main_json, run_benchmark
 
     if args.quick:
         args.runs, args.t_final, args.wall_cap, args.no_memory = 20, 1.0, 1.5, True
+        args.envs = [64]
     report = run_benchmark(runs=args.runs, t_final=args.t_final, dt=args.dt,
                            wall_cap=args.wall_cap, seed=args.seed, memory=not args.no_memory,
-                           lanes=args.lanes, cold=not args.warm,
+                           lanes=args.lanes, cold=not args.warm, envs=tuple(args.envs),
                            log=lambda msg: print(msg, file=sys.stderr))
     print(format_report(report))
     if args.json:

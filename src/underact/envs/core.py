@@ -26,8 +26,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import ConfigError
-from ..parts import FASTMATH
+from ..parts import wrap_angles
 from ..simulation.loop import META_STATUS, META_U_PREV
+from ..simulation.stepper import ExternalStepper
 
 __all__ = ["UnderactuatedEnv", "UnderactuatedVectorEnv", "ControllerPolicy", "ENV_IDS",
            "register_envs", "make_batch"]
@@ -42,88 +43,6 @@ ENV_IDS = {
 TASKS = ("balance", "swing-up")
 EPISODE_STEPS = 5000  # 10 s at the default 500 Hz
 CONTROL_WEIGHT = 0.01  # the reward's weight of (u / u_max)^2
-
-_DRIVERS: dict = {}
-_NEVER = 2**62  # a save period no run reaches: an environment keeps no trajectory
-
-
-class _Engine:
-    """The engine's loop for n environments: the kernel of the plant with the action as an
-    :class:`~underact.elements.external_input.ExternalInput` (then the motor, where there
-    is one), no controller and no disturbance; its tables, one row per environment; and a
-    driver that runs each environment from its own step (its own time)."""
-
-    def __init__(self, plant, elements: list, n: int, dt: float):
-        from ..disturbances.sine import SineDisturbance
-        from ..elements.external_input import ExternalInput
-        from ..simulation import kernel as K
-
-        els = [ExternalInput(), *elements]
-        none = SineDisturbance()  # amplitude 0: no force
-        spec = K.KernelSpec(plant=type(plant).hooks, disturbance=type(none).hooks,
-                            normal_form=None, controller=None,
-                            elements=tuple(type(e).hooks for e in els))
-        self.kernel = K.build_kernel(spec)
-        nx = plant.n_states
-        blocks = K.Blocks(x=np.zeros((n, nx)), p_plant=np.tile(plant.packed(), (n, 1)),
-                          p_dist=np.tile(none.packed(), (n, 1)),
-                          c=[np.zeros((n, e.n_continuous)) for e in els],
-                          p_elem=[np.tile(e.packed(dt=dt), (n, 1)) for e in els],
-                          d_elem=[np.tile(e.initial_discrete(), (n, 1)) for e in els],
-                          p_obs=[], acc=[])
-        self.LAY, self.X, self.P, self.D, self.ACC = self.kernel.slots.fill(blocks)
-        if self.X.shape[1] != nx:
-            raise ValueError("an environment's loop has no state beside the plant's")
-        self.n_p = int(self.LAY[self.kernel.slots.p_plant])  # the plant's columns of P
-        self.dt = dt
-        self.out_t, self.out_u = np.zeros((n, 2)), np.zeros((n, 2))
-        self.out_X = np.zeros((n, 2, nx))
-        self.META = np.zeros((n, K.N_META))
-        self.run = _driver(self.kernel)
-
-    def reset(self, i: int, x0, p_plant) -> None:
-        """Environment i from state x0 on a plant of packed parameters p_plant, input 0."""
-        self.X[i] = x0
-        self.P[i, :self.n_p] = p_plant
-        self.D[i, 0] = 0.0
-        self.META[i] = 0.0
-
-    def step(self, idx, actions, k0, n: int) -> None:
-        """Environments idx, each from its step k0 for n steps, under their actions."""
-        self.D[idx, 0] = actions
-        self.run(self.X, self.D, self.ACC, self.P, self.LAY, np.asarray(k0, np.int64), n,
-                 self.dt, self.out_t, self.out_X, self.out_u, self.META,
-                 np.asarray(idx, np.int64))
-
-
-def _driver(kernel):
-    """run_one of a kernel for each of the rows idx, from its own step K0[b], on numba's
-    threads (compiled once per process and kernel)."""
-    if kernel.key in _DRIVERS:
-        return _DRIVERS[kernel.key]
-    import numba
-
-    run_one, n_view = kernel.namespace["run_one"], int(kernel.slots.n_view)
-
-    @numba.njit(nogil=True, fastmath=FASTMATH, parallel=True)
-    def run_each(X, D, ACC, P, LAY, K0, n, dt, OUT_T, OUT_X, OUT_U, META, idx):
-        nX = X.shape[1]
-        for j in numba.prange(idx.shape[0]):
-            b = idx[j]
-            S = np.empty(max(1, LAY[n_view]))
-            work = np.empty((5, nX))
-            run_one(X[b], D[b], ACC[b], P[b], LAY, K0[j], K0[j] + n, dt, _NEVER, OUT_T[b],
-                    OUT_X[b], OUT_U[b], META[b], S, work[0], work[1], work[2], work[3],
-                    work[4])
-
-    _DRIVERS[kernel.key] = run_each
-    return run_each
-
-
-def _wrap(q):
-    """An angle in (-pi, pi]."""
-    return np.pi - np.mod(np.pi - q, 2.0 * np.pi)
-
 
 @dataclass
 class _Batch:
@@ -199,7 +118,7 @@ class _Batch:
                                   f"give the action's bound u_max")
         if not (math.isfinite(self.a_max) and self.a_max > 0):
             raise ConfigError(f"u_max: must be finite and > 0, got {self.a_max!r}")
-        self.engine = _Engine(self.nominal_plant, elements, self.n, self.dt)
+        self.engine = ExternalStepper(self.nominal_plant, elements, self.n, self.dt)
         if self.sensors:
             from ..sensors.lab import LabSensors
 
@@ -208,21 +127,26 @@ class _Batch:
                                      noise_std=(self.noise_std, self.noise_std))
             self.measure = self.sensor.hooks["measure"]
         self.fields = tuple(self.nominal_plant.uncertain_fields)
+        self.p_nominal = self.nominal_plant.packed()
         self.X = self.engine.X  # the engine's state table, (n, 4): each env's its row
         self.A_prev = np.zeros(self.n)
         self.k = np.zeros(self.n, dtype=np.int64)
-        self.S_p = [None] * self.n
-        self.S_d = [None] * self.n
+        if self.sensors:  # each env's sensor: its packed parameters and discrete state, a row
+            self.S_p = np.zeros((self.n, len(self.sensor.packed(dt=self.dt, n_states=4))))
+            self.S_d = np.zeros((self.n, len(self.sensor.initial_discrete(n_states=4))))
+            self.measure_rows = _measure_rows(self.measure)
+        self.all = np.arange(self.n)
 
     # --- per env -------------------------------------------------------------------------
     def reset_one(self, i: int, rng: np.random.Generator, options: dict | None) -> None:
         """Draw env i's plant (within ``uncertainty``) and start, from ``rng``."""
         options = options or {}
-        p = self.nominal
         if self.uncertainty > 0:
             f = rng.uniform(1 - self.uncertainty, 1 + self.uncertainty, size=len(self.fields))
-            p = p.perturbed(**dict(zip(self.fields, f.tolist(), strict=True)))
-        p_plant = type(self.nominal_plant)(p).packed()
+            p = self.nominal.perturbed(**dict(zip(self.fields, f.tolist(), strict=True)))
+            p_plant = type(self.nominal_plant)(p).packed()
+        else:  # the nominal plant, packed once
+            p_plant = self.p_nominal
         if "x0" in options:
             x0 = np.asarray(options["x0"], float)
             if x0.shape != (4,) or not np.all(np.isfinite(x0)):
@@ -239,18 +163,22 @@ class _Batch:
             seed = int(rng.integers(0, 2**53))
             s = type(self.sensor)(period=self.sensor.period, resolution=self.sensor.resolution,
                                   noise_std=self.sensor.noise_std, seed=seed)
-            self.S_p[i] = np.asarray(s.packed(dt=self.dt, n_states=4), float)
-            self.S_d[i] = np.array(s.initial_discrete(n_states=4), float)
+            self.S_p[i] = s.packed(dt=self.dt, n_states=4)
+            self.S_d[i] = s.initial_discrete(n_states=4)
 
-    def observe(self, i: int) -> np.ndarray:
-        """Env i's observation: the (measured) state with q_u wrapped to (-pi, pi]."""
+    # --- the envs idx at once (an index array), no Python per env -----------------------
+    def observe(self, idx) -> np.ndarray:
+        """The envs' observations (len(idx), 4): the (measured) states with q_u wrapped to
+        (-pi, pi]. With sensors, each env's sensor samples its state first (compiled, in
+        one loop over the envs)."""
         if self.sensors:
-            self.measure(int(self.k[i] * self.n_sub), float(self.k[i] * self.period),
-                         self.X[i], self.S_d[i], self.S_p[i])
-            y = self.S_d[i][:4].copy()
+            k = self.k[idx]
+            self.measure_rows(np.asarray(idx, np.int64), k * self.n_sub, k * self.period,
+                              self.X, self.S_d, self.S_p)
+            y = self.S_d[idx, :4]
         else:
-            y = self.X[i].copy()
-        y[2] = _wrap(y[2])
+            y = self.X[idx]  # fancy indexing: a copy
+        y[:, 2] = wrap_angles(y[:, 2])
         return y
 
     # --- all envs ------------------------------------------------------------------------
@@ -265,23 +193,46 @@ class _Batch:
                          self.n_sub)
         self.k[idx] += 1
 
-    def reward(self, i: int, action) -> float:
-        """cos(q_u) - CONTROL_WEIGHT (a / a_max)^2: 1 upright at rest, -1 hanging."""
-        a = float(np.clip(np.asarray(action, float).reshape(-1)[0], -self.a_max, self.a_max))
-        return float(math.cos(self.X[i, 2]) - CONTROL_WEIGHT * (a / self.a_max) ** 2)
+    def reward(self, idx, actions) -> np.ndarray:
+        """cos(q_u) - CONTROL_WEIGHT (a / a_max)^2 of the envs idx under their actions: 1
+        upright at rest, -1 hanging."""
+        a = np.clip(np.asarray(actions, float).reshape(-1), -self.a_max, self.a_max)
+        return np.cos(self.X[idx, 2]) - CONTROL_WEIGHT * (a / self.a_max) ** 2
 
-    def terminated(self, i: int) -> bool:
-        """Not finite, or (balance) the pendulum beyond ``angle_limit``."""
-        x = self.X[i]
-        if self.engine.META[i, META_STATUS] != 0:  # a state or input stopped being finite
-            return True
-        return self.task == "balance" and abs(_wrap(x[2])) > self.angle_limit
+    def terminated(self, idx) -> np.ndarray:
+        """Not finite (a state or input stopped being finite), or (balance) the pendulum
+        beyond ``angle_limit``."""
+        bad = self.engine.META[idx, META_STATUS] != 0
+        if self.task == "balance":
+            bad |= np.abs(wrap_angles(self.X[idx, 2])) > self.angle_limit
+        return bad
 
     def info(self, i: int) -> dict:
         """The true state, the time and the plant's input at that state (under the last
         action)."""
         return {"state": self.X[i].copy(), "t": float(self.k[i] * self.period),
                 "plant_input": float(self.engine.META[i, META_U_PREV])}
+
+
+_ONE = np.array([0])  # the single environment's row
+_MEASURE_ROWS: dict = {}
+
+
+def _measure_rows(measure):
+    """A compiled loop of the sensor's ``measure`` hook over the rows idx (each at its own
+    step and time), compiled once per process and hook."""
+    if measure in _MEASURE_ROWS:
+        return _MEASURE_ROWS[measure]
+    import numba
+
+    @numba.njit(nogil=True)
+    def rows(idx, k, t, X, S_d, S_p):
+        for j in range(idx.shape[0]):
+            i = idx[j]
+            measure(k[j], t[j], X[i], S_d[i], S_p[i])
+
+    _MEASURE_ROWS[measure] = rows
+    return rows
 
 
 def _spaces(batch: _Batch):
@@ -322,15 +273,15 @@ class UnderactuatedEnv(gymnasium.Env):
         ``self.np_random``, or ``options={"x0": [...]}``; returns (observation, info)."""
         super().reset(seed=seed)
         self.batch.reset_one(0, self.np_random, options)
-        return self.batch.observe(0), self.batch.info(0)
+        return self.batch.observe(_ONE)[0], self.batch.info(0)
 
     def step(self, action):
         """One control period under ``action`` (clipped to the action space): returns
         (observation, reward, terminated, truncated, info)."""
         self.batch.step(np.asarray(action, float).reshape(1), np.array([True]))
-        obs = self.batch.observe(0)
-        return (obs, self.batch.reward(0, action), self.batch.terminated(0), False,
-                self.batch.info(0))
+        obs = self.batch.observe(_ONE)[0]
+        return (obs, float(self.batch.reward(_ONE, action)[0]),
+                bool(self.batch.terminated(_ONE)[0]), False, self.batch.info(0))
 
 class UnderactuatedVectorEnv(VectorEnv):
     """``num_envs`` plants stepped together by the compiled batch stepper; resets with
@@ -367,8 +318,7 @@ class UnderactuatedVectorEnv(VectorEnv):
             self.batch.reset_one(i, self._rngs[i], options)
         self._steps[:] = 0
         self._autoreset[:] = False
-        obs = np.stack([self.batch.observe(i) for i in range(self.num_envs)])
-        return obs, {}
+        return self.batch.observe(self.batch.all), {}
 
     def step(self, actions):
         """One control period of every sub-environment; one that ended on the previous step
@@ -377,21 +327,14 @@ class UnderactuatedVectorEnv(VectorEnv):
         actions = np.asarray(actions, float).reshape(self.num_envs)
         live = ~self._autoreset
         self.batch.step(actions, live)
-        obs = np.empty((self.num_envs, 4))
-        rew = np.zeros(self.num_envs)
-        term = np.zeros(self.num_envs, dtype=bool)
-        trunc = np.zeros(self.num_envs, dtype=bool)
-        for i in range(self.num_envs):
-            if not live[i]:
-                self.batch.reset_one(i, self._rngs[i], None)
-                self._steps[i] = 0
-                obs[i] = self.batch.observe(i)
-                continue
-            self._steps[i] += 1
-            obs[i] = self.batch.observe(i)
-            rew[i] = self.batch.reward(i, actions[i])
-            term[i] = self.batch.terminated(i)
-            trunc[i] = (not term[i]) and self._steps[i] >= self.batch.max_episode_steps
+        for i in np.flatnonzero(~live):  # the envs that ended: a new episode
+            self.batch.reset_one(int(i), self._rngs[i], None)
+        self._steps = np.where(live, self._steps + 1, 0)
+        everyone = self.batch.all
+        obs = self.batch.observe(everyone)
+        rew = np.where(live, self.batch.reward(everyone, actions), 0.0)
+        term = live & self.batch.terminated(everyone)
+        trunc = live & ~term & (self._steps >= self.batch.max_episode_steps)
         self._autoreset = term | trunc
         return obs, rew, term, trunc, {}
 
