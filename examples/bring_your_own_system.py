@@ -1,5 +1,9 @@
-"""Bring your own system: a cart-pole written as its Lagrangian, compiled, designed for and
-run like the built-in plants (the README's example, run by the tests as written).
+"""
+Bring your own system
+=====================
+
+Bring your own system: a cart-pole written as its Lagrangian, compiled, designed for and
+run like the built-in plants (the example of the usage page, docs/usage.md, run by the tests as written). ::
 
     python examples/bring_your_own_system.py
 """

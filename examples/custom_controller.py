@@ -1,16 +1,20 @@
-"""A controller, a loop element and an observer defined outside the package, run through
+r"""
+A controller, an element and an observer of your own
+====================================================
+
+A controller, a loop element and an observer defined outside the package, run through
 the compiled kernel in a batch.
 
 A linear state feedback on the scaled normal form (a "PD on the chain"): with
-w = scale * z (the chain scaled to unit gain, as the repaired design does),
+w = scale * z (the chain scaled to unit gain, as the repaired design does), ::
 
     u = -sign(phi_n) (k_1 w_1 + ... + k_n w_n) / (a_1 ... a_{n-1} phi_min),
 
 where s^n + k_n s^{n-1} + ... + k_1 has the chosen poles. The law is written once, as a
 compiled hook; ``simulate`` builds a kernel for it like for any built-in controller. The
-same holds for the ``Deadband`` element (the actuator ignores |u| below a threshold, as a
-motor with static friction does) and the ``PeakArmAngle`` observer (max |theta| of a run,
-a new column of the result table).
+same holds for the ``Deadband`` element (the actuator ignores \|u\| below a threshold, as a
+motor with static friction does) and the ``PeakArmAngle`` observer (max \|theta\| of a run,
+a new column of the result table). ::
 
     python examples/custom_controller.py
 """

@@ -1,4 +1,8 @@
-"""A plant defined outside the package: a cart-pole whose cart is tied to the wall by a spring.
+"""
+A plant of your own
+===================
+
+A plant defined outside the package: a cart-pole whose cart is tied to the wall by a spring. ::
 
     (M_c + m) x'' + m l cos(th) th'' - m l sin(th) th'^2 + k x = u
     m l cos(th) x'' + (J + m l^2) th'' - m g l sin(th)        = F_d
@@ -6,7 +10,7 @@
 Its inertia depends on the pole angle only, with m_uu/m_au = a / cos(th), a = (J + m l^2)/(m l),
 so the library's normal form for that class serves it unchanged; the spring adds an
 unmatched term -k x/(...) to z2' that the controllers must absorb. The physics is written
-once: a pure function used by numpy and compiled by numba for the kernel's ``rhs`` hook.
+once: a pure function used by numpy and compiled by numba for the kernel's ``rhs`` hook. ::
 
     python examples/custom_plant.py
 """

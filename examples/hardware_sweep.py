@@ -1,4 +1,8 @@
-"""How the `hardware` preset's gains were chosen: a sweep of finite-time pole sets under the
+r"""
+How the hardware preset's gains were chosen
+===========================================
+
+How the `hardware` preset's gains were chosen: a sweep of finite-time pole sets under the
 realistic loop, over sampled plants.
 
 The realistic loop (`underact.analysis.hardware.realistic_loop`): the rigid plant with
@@ -7,7 +11,7 @@ damping, encoders of the rig's resolution sampled at 500 Hz, velocities by Quans
 amplifier. Each candidate is the finite-time design with linear-analog poles -p0 r^k
 (k = 3, 2, 1, 0), the estimator of a on (50 1/s), and the entry's other settings; it runs
 from `near-upright` on `--plants` plants with m, l, J, L, I each within +-20 % (seed 0).
-A run counts when it is *balanced*: no divergence, and |q_u| < 0.05 rad over the last
+A run counts when it is *balanced*: no divergence, and \|q_u\| < 0.05 rad over the last
 second. Where the plant has a `swing-up` scenario, the nominal plant also starts hanging at
 rest with the energy swing-up and catch in charge (the `swing-up` scenario), and so does
 each sampled plant (reported, not ranked: the swing-up law is tuned on the nominal plant).
@@ -19,7 +23,7 @@ Beside the rig's columns, each candidate runs the same sampled plants in the ide
 plant's 60 degree start (`paper-1` or `large-angle`), counted *settled* (every position
 within 1e-3 of zero for the last second): the ideal loop's criterion. These are reported,
 not ranked. A candidate that serves both loops would balance every plant on the rig and
-settle most from 60 degrees in the ideal loop; the table shows whether the family has one.
+settle most from 60 degrees in the ideal loop; the table shows whether the family has one. ::
 
     python examples/hardware_sweep.py [--plant qube-servo-2] [--plants 40] [--tau T]
 """
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 
 import numpy as np
 
@@ -38,6 +43,11 @@ from underact.controllers.finite_time import FiniteTimeController
 from underact.controllers.presets import HARDWARE_TAU, preset_design
 from underact.elements.swing_up import scenario_elements
 from underact.registry import draw_factors, plant_for
+
+# UNDERACT_EXAMPLE_QUICK=1 (the documentation's gallery): 6 plants by default and 4 of the
+# 15 candidates, a few minutes less; without it, the sweep as it chose the gains
+QUICK = os.environ.get("UNDERACT_EXAMPLE_QUICK") == "1"
+P0S, RS = ((1.5, 3.0), (2.5, 3.0)) if QUICK else ((1.0, 1.5, 2.0, 3.0, 4.5), (2.0, 2.5, 3.0))
 
 
 def _last(run) -> np.ndarray:
@@ -51,9 +61,11 @@ def _balanced(run) -> bool:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    # the first line of the text under the title (sphinx-gallery runs the file without it)
+    text = (__doc__ or "").split("\n\n")
+    ap = argparse.ArgumentParser(description=text[1].splitlines()[0] if len(text) > 1 else None)
     ap.add_argument("--plant", default="qube-servo-2")
-    ap.add_argument("--plants", type=int, default=40)
+    ap.add_argument("--plants", type=int, default=6 if QUICK else 40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tau", type=float, default=HARDWARE_TAU,
                     help="degree of homogeneity of every candidate (default: hardware's)")
@@ -77,13 +89,16 @@ def main() -> None:
         swing_elements = scenario_elements(swing, entry, nom)
     base = preset_design("tuned", entry)
     best = None
+    if QUICK:
+        print(f"quick mode (UNDERACT_EXAMPLE_QUICK=1): {len(P0S) * len(RS)} of the 15 "
+              f"candidates, {args.plants} plants; run without it for the full sweep")
     print(f"{args.plant}: {args.plants} plants within +-20 %, realistic loop at 500 Hz"
           + (f", near-upright and {swing.name}" if swing is not None else ", near-upright"))
     print(f"tau = {args.tau:g}; ideal loop: settled of {args.plants} from near-upright and "
           f"{wide.name}")
     print("   p0     r   balanced  swing-up: nominal, of N   median |q_u| last 1 s  median |q_a|"
           "   ideal: near-upright  60 deg")
-    for p0, r in itertools.product((1.0, 1.5, 2.0, 3.0, 4.5), (2.0, 2.5, 3.0)):
+    for p0, r in itertools.product(P0S, RS):
         poles = tuple(-p0 * r**k for k in (3, 2, 1, 0))
         d = base.with_(beta=tuple(gains_from_poles(poles)), a_estimator=50.0,
                        name="hardware", tau=args.tau)

@@ -1,5 +1,9 @@
-"""A plugin for the command line: the cart-pole of ``bring_your_own_system.py``, registered as
-the plant ``my-cart-pole`` with a scenario and a design, so that every command can name it:
+"""
+A plugin for the command line
+=============================
+
+A plugin for the command line: the cart-pole of ``bring_your_own_system.py``, registered as
+the plant ``my-cart-pole`` with a scenario and a design, so that every command can name it: ::
 
     underact --load examples/my_system_plugin.py montecarlo near-upright --plant my-cart-pole
 """

@@ -1,16 +1,22 @@
-"""Where RK4 at dt = 1e-4 leaves its stability interval on the tuned closed loop.
+r"""
+Where RK4 leaves its stability interval
+=======================================
+
+Where RK4 at dt = 1e-4 leaves its stability interval on the tuned closed loop.
 
 Computes the Jacobian of the closed loop (plant + controller + adaptive weights, 86 states)
 by central differences of the numpy reference right-hand side at states along a run, and
 prints its fastest eigenvalue times dt. Classical RK4 is stable on the negative real axis
-down to lambda dt = -2.785; past that, round-off grows by |R(lambda dt)| per step (R the RK4
+down to lambda dt = -2.785; past that, round-off grows by \|R(lambda dt)\| per step (R the RK4
 stability polynomial) until the state moves on. This is what amplifies round-off
-differences between two implementations (docs/numerics.md).
+differences between two implementations (docs/numerics.md). ::
 
     python examples/rk4_stiffness.py
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -19,6 +25,9 @@ from underact.controllers.files import make_controller
 from underact.plants import RotaryPendulum
 
 RK4_LIMIT = -2.785
+# UNDERACT_EXAMPLE_QUICK=1 (the documentation's gallery): a probe every 10 ms, not every 2 ms
+QUICK = os.environ.get("UNDERACT_EXAMPLE_QUICK") == "1"
+PROBE_STEP = 0.01 if QUICK else 0.002
 
 
 def rk4_gain(z: complex) -> float:
@@ -40,8 +49,9 @@ def main(dt: float = 1e-4) -> None:
                                    ctrl.state_derivative(0, x, th)])
 
         res = ua.simulate(true, ctrl, sc.x0, t_final=0.5, dt=dt, save_every=1).run(0)
-        print(f"{name}: closed-loop eigenvalues along the run, every 2 ms to 0.5 s (dt = {dt:g})")
-        probes = np.arange(0.0, 0.5 + 1e-9, 0.002)
+        print(f"{name}: closed-loop eigenvalues along the run, every {PROBE_STEP * 1e3:g} ms to "
+              f"0.5 s (dt = {dt:g})")
+        probes = np.arange(0.0, 0.5 + 1e-9, PROBE_STEP)
         min_z, t_min, max_re, t_max, unstable = 0.0, 0.0, -np.inf, 0.0, []
         for t_probe in probes:
             i = int(round(t_probe / dt))

@@ -251,14 +251,14 @@ def test_a_registered_system_runs_like_a_built_in_plant():
     np.testing.assert_allclose(a.settling_time_s, b.settling_time_s, atol=0.05)
 
 
-def test_the_readme_example_runs_as_written():
+def test_the_usage_page_example_runs_as_written():
     import runpy
     from pathlib import Path
 
     root = Path(__file__).parents[1]
     example = (root / "examples" / "bring_your_own_system.py").read_text()
     body = example.split('"""', 2)[2].strip()
-    assert f"```python\n{body}\n```" in (root / "README.md").read_text()  # no drift
+    assert f"```python\n{body}\n```" in (root / "docs" / "usage.md").read_text()  # no drift
     out = runpy.run_path(str(root / "examples" / "bring_your_own_system.py"),
                          run_name="__main__")
     assert out["system"].case == "shape-variable" and out["system"].closed_integral
