@@ -44,3 +44,11 @@ def run1(*args, **kwargs):
     table = ua.simulate(*args, **kwargs)
     assert len(table) == 1
     return table.run(0)
+
+
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: one worker per core this process may use, at most 8 (each worker compiles
+    the kernels its test files need and holds them: up to 1.5 GB resident, measured)."""
+    import os
+
+    return max(1, min(8, len(os.sched_getaffinity(0))))
