@@ -252,7 +252,7 @@ STATUS_THETA_OVERFLOW = STATUS_CONTROLLER  # |Theta_hat| beyond theta_hat_max
 
 
 @hook
-def _estimate_a(z, w, p, dw, o, work):  # noqa: C901, PLR0912 (a compiled hook: one function, one piece of machine code)
+def _estimate_a(z, w, p, dw, o, work, sn, cs):  # noqa: C901, PLR0912 (a compiled hook: one function, one piece of machine code)
     """a_hat from the unactuated row, least squares over all data so far; writes w' at o.
 
     For the shape-variable class the unactuated row divided by m_au/cos(q_u) reads
@@ -265,13 +265,11 @@ def _estimate_a(z, w, p, dw, o, work):  # noqa: C901, PLR0912 (a compiled hook: 
     Unknowns relative to the nominal row, theta = theta0 + S delta; R' = phi phi^T,
     b' = phi r, delta = R^-1 b (Gaussian elimination in ``work``, 24 values) with
     R(0) = prior I and b(0) = prior delta_prior (the controller's initial state).
+    ``sn``, ``cs``: sin and cos of q_u = z_3, which the law needs too (computed once).
     """
     lam = p[_H.lam_f]
     a_nf = p[_H.a_nf]
-    qu = z[2]
     qud = z[3]
-    sn = math.sin(qu)
-    cs = math.cos(qu)
     qad = z[1] - a_nf * qud / cs
     fu = w[o]
     fc = w[o + 1]
@@ -349,13 +347,15 @@ def _law(t, x, z, w, p, dw, scratch):
     for i in range(n):
         scratch[ozc + i] = z[i]
     if p[_H.lam_f] > 0.0:  # adapting a: z_1, z_2 of eq. (7) with a_hat instead of a_nf
-        a_hat = _estimate_a(z, w, p, dw, m1, scratch[ozc + n:])
+        sn = math.sin(z[2])
+        cs = math.cos(z[2])
+        a_hat = _estimate_a(z, w, p, dw, m1, scratch[ozc + n:], sn, cs)
         da = a_hat - p[_H.a_nf]
-        scratch[ozc] = z[0] + da * math.atanh(math.sin(z[2]))
-        scratch[ozc + 1] = z[1] + da * z[3] / math.cos(z[2])
+        scratch[ozc] = z[0] + da * math.atanh(sn)
+        scratch[ozc + 1] = z[1] + da * z[3] / cs
     zc = scratch[ozc:ozc + n]
     # p[o:] = scale (n), 1/q_1..1/q_n and q_{n+1} (n + 1), beta_pow (n), inv_scale (n),
-    # levels, centres
+    # levels and their factors, centres
     o = _HS
     oq = o + n
     ob = oq + n + 1
@@ -366,7 +366,10 @@ def _law(t, x, z, w, p, dw, scratch):
     q_n1 = p[oq + n]
     # the features varpi_bar (eq. 13) land in scratch[0:m1]
     feat = scratch
-    rbf_features_nb(zc, p, ob + n, ob + 2 * n, nlev, ob + 2 * n + nlev, m1 - 1,
+    o_cen = ob + 2 * n + nlev
+    if nlev > 0:  # the centres follow the grid's factors
+        o_cen = o_cen + nlev + 2  # grid_factor_size(nlev)
+    rbf_features_nb(zc, p, ob + n, ob + 2 * n, nlev, o_cen, m1 - 1,
                     p[_H.inv_sigma2], scratch, m1)
     th = 0.0
     for i in range(m1):
@@ -558,7 +561,8 @@ class FiniteTimeController(ControllerBase):
         """The law's parameters: a header of scalars (sign(phi_n), the gains of eq. (51), 2S
         and the other constants of eq. (55), the RBF's sizes and 1/sigma^2, the estimator's
         constants), then the chain scaling, 1/q_1..1/q_n and q_{n+1}, beta_{k-1}^{1/q_k}
-        (eq. 14), 1/input_scale and the RBF's levels or centres."""
+        (eq. 14), 1/input_scale and the RBF's levels and their factors
+        (:meth:`~underact.networks.RBFNetwork.grid_factors`) or its centres."""
         d, g, rbf = self.design, self.gains, self.design.rbf
         head = {"sign": g.phi_n_sign, "beta_n_gain": g.beta[-1] * g.g_beta,
                 "g_theta": g.g_theta, "two_s": 2.0 * d.S,
@@ -579,7 +583,8 @@ class FiniteTimeController(ControllerBase):
         inv_q = np.concatenate([1.0 / g.q[:d.n], g.q[d.n:]])  # the law divides by none
         return pack_values(_H, head, extra=(g.scale, inv_q, g.beta_pow,
                                             1.0 / np.asarray(rbf.input_scale, float),
-                                            rbf.levels if rbf.is_grid else (), centers))
+                                            rbf.levels if rbf.is_grid else (),
+                                            rbf.grid_factors(), centers))
 
     def to_dict(self) -> dict:
         """The design's :meth:`FiniteTimeDesign.to_dict` with ``"kind": "finite-time"``."""
