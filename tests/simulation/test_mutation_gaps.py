@@ -61,47 +61,27 @@ def test_sliding_mode_inside_the_boundary_layer(qube):
     np.testing.assert_allclose(u, u_ref, rtol=1e-10, atol=1e-15 * np.max(np.abs(u_ref)))
 
 
-@pytest.mark.parametrize(("kind", "levels"), [
-    ("grid, uneven levels", (-1.5, 0.0, 0.4, 2.0)),
-    ("grid, even levels (factored)", (-1.5, -0.3, 0.9, 2.1)),
-    ("grid, 5 even levels (factored)", (-2.0, -1.0, 0.0, 1.0, 2.0)),
-    ("grid, 2 levels", (-1.0, 1.0)),
-    ("general centres", (-1.5, 0.0, 0.4, 2.0)),
-])
-def test_compiled_rbf_features_match_eq13(kind, levels):
+@pytest.mark.parametrize("grid", [True, False])
+def test_compiled_rbf_features_match_eq13(grid):
     """varpi_bar(z) of eq. (13), exp(-|z/s - c_i|^2 / sigma^2) and the bias 1, for sigma != 1,
-    uneven and even levels and input scales: the compiled features (the grid's direct and
-    factored evaluations, general centres) against the direct numpy evaluation, also far
-    outside the grid (where the factored one clamps)."""
-    net = RBFNetwork.grid(4, levels=levels, sigma=0.6, input_scale=(0.5, 4.0, 1.5, 8.0))
-    grid = kind.startswith("grid")
-    factored = "factored" in kind
-    assert (net.grid_factors()[0] > 0) == factored
+    uneven levels and input scales: the compiled features (grid and general centres) against
+    the direct numpy evaluation."""
+    net = RBFNetwork.grid(4, levels=(-1.5, 0.0, 0.4, 2.0), sigma=0.6,
+                          input_scale=(0.5, 4.0, 1.5, 8.0))
     if not grid:
         net = RBFNetwork(centers=net.centers, sigma=net.sigma, input_scale=net.input_scale)
     levels = np.asarray(net.levels if grid else (), float)
     centers = np.zeros(0) if grid else net.centers_array().ravel()
-    p = np.concatenate([1.0 / np.asarray(net.input_scale), levels, net.grid_factors(),
-                        centers])
-    o_cen = 4 + len(levels) + len(net.grid_factors())
+    p = np.concatenate([1.0 / np.asarray(net.input_scale), levels, centers])
     rng = np.random.default_rng(5)
     z = rng.normal(size=(25, 4)) * np.array(net.input_scale)
-    z = np.vstack([z, z[:3] * 40.0, z[3:6] * 1e6])  # far out: the Gaussians vanish
     s = np.empty(net.n_weights + grid_scratch_size(4, len(levels)))
     for zi in z:
-        n = rbf_features_nb(zi, p, 0, 4, len(levels), o_cen, net.n_nodes,
+        n = rbf_features_nb(zi, p, 0, 4, len(levels), 4 + len(levels), net.n_nodes,
                             1.0 / net.sigma**2, s, net.n_weights)
         assert n == net.n_nodes
-        assert np.all(np.isfinite(s[:net.n_weights]))
         np.testing.assert_allclose(s[:net.n_weights], net.features(zi), rtol=1e-12,
                                    atol=1e-300)
-
-
-def test_grid_factors_fall_back_to_direct_where_they_would_lose_digits():
-    """Levels too far apart for their spread (h delta > 10: g_m would underflow while a
-    neighbour is 1) are evaluated directly, one exponential per level."""
-    assert RBFNetwork.grid(2, levels=(-1.0, 0.0, 1.0), sigma=1.0).grid_factors()[0] > 0
-    assert RBFNetwork.grid(2, levels=(-11.0, 0.0, 11.0), sigma=1.0).grid_factors()[0] == 0
 
 
 def test_saturation_clips_and_flags_both_signs():

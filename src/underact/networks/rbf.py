@@ -19,8 +19,7 @@ import numpy as np
 
 from ..parts import hook
 
-__all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "grid_scratch_size",
-           "grid_factor_size"]
+__all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "grid_scratch_size"]
 
 
 def grid_centers(levels, n: int) -> np.ndarray:
@@ -81,45 +80,6 @@ class RBFNetwork:
                    input_scale=tuple(float(v) for v in input_scale),
                    levels=tuple(float(v) for v in np.asarray(levels, float).ravel()))
 
-    def grid_factors(self) -> np.ndarray:
-        """The constants of the factored grid evaluation in :func:`rbf_features_nb`, packed
-        after the levels (:func:`grid_factor_size` values; none unless a grid).
-
-        On K >= 3 equally spaced levels l_j = l_m + (j - m) Delta (m = (K-1)//2) the
-        Gaussians of one coordinate follow from two exponentials and a division, not K:
-        with u = x - l_m, g_m = exp(-u^2/sigma^2), r = exp(2 u Delta / sigma^2),
-
-            g_{m+j} = g_{m+j-1} r d_j,   g_{m-j} = g_{m-j+1} d_j / r,   d_j = exp(-(2j-1) delta^2)
-
-        (delta = Delta/sigma). u is clamped to |u| <= (h Delta + 27.3 sigma) (h the farthest
-        level from l_m, in steps), beyond which every Gaussian is below 1e-300 anyway, so
-        that r stays finite. The block is [n_f, clamp, 2 Delta/sigma^2, d_1 .. d_{K-1}], n_f
-        the number of coordinates so evaluated: all n, or 0 (direct evaluation, one
-        exponential per level) for fewer than 3 levels, uneven levels (relative spacing
-        error above 1e-12), or levels so far apart (h delta > 10) that g_m would underflow
-        while a neighbour does not."""
-        if not self.is_grid:
-            return np.zeros(0)
-        lv = np.asarray(self.levels, float)
-        k = lv.size
-        out = np.zeros(grid_factor_size(k))
-        if k < 3:
-            return out
-        steps = np.diff(lv)
-        delta = float(lv[-1] - lv[0]) / (k - 1)
-        if not (delta > 0 and np.all(np.abs(steps - delta) <= 1e-12 * delta)):
-            return out
-        m = (k - 1) // 2
-        h = max(m, k - 1 - m)
-        dn = delta / self.sigma
-        if h * dn > 10.0:
-            return out
-        out[0] = self.n_inputs
-        out[1] = h * delta + 27.3 * self.sigma
-        out[2] = 2.0 * delta / self.sigma**2
-        out[3:] = np.exp(-(2.0 * np.arange(1, k) - 1.0) * dn * dn)
-        return out
-
     @property
     def n_inputs(self) -> int:
         """n, the number of inputs (the length of ``input_scale``)."""
@@ -176,10 +136,7 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
     """Compiled varpi_bar(z) of eq. (13) into s[0:M + 1] (the bias last); returns M.
 
     ``p[o_scale:o_scale + n]`` holds 1/input_scale; with grid centres (nlev > 0 levels at
-    ``p[o_levels:]``, then :meth:`RBFNetwork.grid_factors`) the Gaussians factor per
-    coordinate: n K exponentials instead of K^n, and on equally spaced levels 2 n
-    exponentials and n divisions instead of n K (the factors' docstring; a deviation in the
-    last bits only, about 1e-15 relative, from eq. (13) evaluated term by term).
+    ``p[o_levels:]``) the Gaussians factor per coordinate: n K exponentials instead of K^n.
     The first n//2 coordinates' products A and the others' B are expanded separately in
     ``s[o_g:]`` (n K + K^(n//2) + K^(n - n//2) values, :func:`grid_scratch_size`), then the
     features are A (outer) B in itertools.product order (the inner loop is contiguous).
@@ -188,30 +145,7 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
     """
     n = z.shape[0]
     if nlev > 0:
-        o_f = o_levels + nlev
-        # the first nf coordinates factored (all of them on equally spaced levels, else
-        # none), the others one exponential per level; both bounds are loop bounds, so
-        # that the lane version takes one of the two without masks
-        nf = int(p[o_f])
-        lim = p[o_f + 1]
-        two_di = p[o_f + 2]
-        mid = (nlev - 1) // 2
-        for i in range(nf):
-            u = min(max(z[i] * p[o_scale + i] - p[o_levels + mid], -lim), lim)
-            gm = math.exp(-u * u * inv_sigma2)
-            r = math.exp(two_di * u)
-            ri = 1.0 / r
-            base = o_g + i * nlev + mid
-            s[base] = gm
-            g = gm
-            for j in range(1, nlev - mid):
-                g = g * r * p[o_f + 2 + j]
-                s[base + j] = g
-            g = gm
-            for j in range(1, mid + 1):
-                g = g * ri * p[o_f + 2 + j]
-                s[base - j] = g
-        for i in range(nf, n):
+        for i in range(n):
             zs = z[i] * p[o_scale + i]
             for lv in range(nlev):
                 d = zs - p[o_levels + lv]
@@ -237,12 +171,6 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
         s[i] = math.exp(-d2 * inv_sigma2)
     s[n_centers] = 1.0
     return n_centers
-
-
-def grid_factor_size(n_levels: int) -> int:
-    """Values of :meth:`RBFNetwork.grid_factors` for a grid of ``n_levels`` levels (0: no
-    grid)."""
-    return n_levels + 2 if n_levels > 0 else 0
 
 
 def grid_scratch_size(n: int, n_levels: int) -> int:
