@@ -558,8 +558,13 @@ def _load(c: _Ctx):
 def _mstore(c: _Ctx):
     @intrinsic
     def mstore(typingctx, arr, row, val, m):
-        """Row ``row`` of a lane array := val, in the lanes of mask m only (a true masked
-        store: the other lanes' memory is not touched)."""
+        """Row ``row`` of a lane array := val, in the lanes of mask m only (the other
+        lanes' entries keep their values). Where every lane is in m (a block with no lane
+        retired: nearly always) a plain vector store; else a load, a select and a store of
+        the row (a block's rows are its own, so no other thread writes them). LLVM's masked
+        store is a microcoded vmaskmovpd on AMD's Zen cores: on the benchmark loop the
+        plain store made the lane path 1.31x faster there (benchmarks/compare_commits.py,
+        docs/engine.md)."""
         if not (_is_lane_array(arr) and isinstance(row, types.Integer) and _is_num(val)
                 and _is_maskish(m)):
             return None
@@ -573,7 +578,14 @@ def _mstore(c: _Ctx):
                                                    c.llm])
             fn = cgutils.get_or_insert_function(builder.module, fnty,
                                                 f"llvm.masked.store.v{c.W}f64.p0")
-            builder.call(fn, [v, ptr, ir.Constant(ir.IntType(32), 8), mk])
+            bits = builder.bitcast(mk, ir.IntType(c.W))
+            full = builder.icmp_unsigned("==", bits, ir.Constant(ir.IntType(c.W), (1 << c.W) - 1))
+            with builder.if_else(full, likely=True) as (every, some):
+                with every:
+                    builder.store(v, ptr, align=8)
+                with some:
+                    old = builder.load(ptr, align=8)
+                    builder.store(builder.select(mk, v, old), ptr, align=8)
             return context.get_dummy_value()
         return types.none(arr, row, val, m), codegen
     return mstore
