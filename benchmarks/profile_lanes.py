@@ -3,7 +3,8 @@
 Builds the benchmark loop's lane kernel (qube-servo-2, tuned-nominal, 81 RBF nodes; the
 widest lanes here), takes one block's real arrays from a short run, and times in a tight
 compiled loop, per call on W runs at once: the whole right-hand side (normal form + law +
-plant), the finite-time law alone, the normal form (with its domain check), the plant's
+plant), the finite-time law alone (every lane live, and one lane retired: its masked stores
+take the other path), the normal form (with its domain check), the plant's
 right-hand side, the six observers' updates, one vector exp and pow; then one full RK4 step
 of the block. The same parts on the scalar path: ``python benchmarks/profile_kernel.py``.
 
@@ -40,6 +41,15 @@ def t_rhs(n, X, dX, LAY, P, D, S, NU):
 @numba.njit(_nrt=False)
 def t_law(n, x, z, w, pc, dw, sc, NU):
     m = V_mbc(True)
+    acc = V_bc(0.0)
+    for i in range(n):
+        acc = V_add(acc, LAW(0.001, x, z, w, pc, dw, sc, m, NU))
+    return V_lane(acc, 0)
+
+
+@numba.njit(_nrt=False)
+def t_law_retired(n, x, z, w, pc, dw, sc, NU, live):
+    m = V_gt(V_load(live, 0), 0.5)  # the last lane retired: a mask not all set
     acc = V_bc(0.0)
     for i in range(n):
         acc = V_add(acc, LAW(0.001, x, z, w, pc, dw, sc, m, NU))
@@ -129,9 +139,13 @@ def main() -> int:
     z, sc = view(None, s.nz, S_), view(s.nz, s.n_scratch, S_)
     nx, nw = LAY[s.x_end], LAY[s.w_end]
     x, w, dw = X[:nx], X[nx:nw], dX[nx:nw]
+    live = np.ones((1, W))
+    live[0, -1] = 0.0
     rows = [("right-hand side (normal form + law + plant)",
              _timed(g["t_rhs"], X, dX, LAY, P, DL[0].copy(), S_, NU)),
             ("finite-time law, RBF 81 nodes", _timed(g["t_law"], x, z, w, pc, dw, sc, NU)),
+            ("the same law, one lane retired", _timed(g["t_law_retired"], x, z, w, pc, dw,
+                                                      sc, NU, live)),
             ("normal form z = T(x) and its domain", _timed(g["t_nf"], x, pnf, z, NU)),
             ("plant right-hand side (rotary pendulum)", _timed(g["t_plant"], x, pp, dX[:nx],
                                                                NU)),

@@ -559,12 +559,11 @@ def _mstore(c: _Ctx):
     @intrinsic
     def mstore(typingctx, arr, row, val, m):
         """Row ``row`` of a lane array := val, in the lanes of mask m only (the other
-        lanes' entries keep their values). Where every lane is in m (a block with no lane
-        retired: nearly always) a plain vector store; else a load, a select and a store of
-        the row (a block's rows are its own, so no other thread writes them). LLVM's masked
-        store is a microcoded vmaskmovpd on AMD's Zen cores: on the benchmark loop the
-        plain store made the lane path 1.31x faster there (benchmarks/compare_commits.py,
-        docs/engine.md)."""
+        lanes' entries keep their values). With 4 lanes (AVX2) a load, a blend and a store
+        of the whole row (a block's rows are its own: no other thread writes them); with 8
+        (AVX-512) LLVM's masked store, one fast instruction there. AVX2's masked store is a
+        microcoded vmaskmovpd on AMD's Zen cores: on the benchmark loop the blend made the
+        lane path about 1.3x faster there (benchmarks/compare_commits.py, docs/engine.md)."""
         if not (_is_lane_array(arr) and isinstance(row, types.Integer) and _is_num(val)
                 and _is_maskish(m)):
             return None
@@ -574,18 +573,19 @@ def _mstore(c: _Ctx):
             ptr = c.row_pointer(context, builder, sig.args[0], args[0], row_)
             v = c.splat(builder, args[2], sig.args[2])
             mk = c.msplat(builder, args[3], sig.args[3])
-            fnty = ir.FunctionType(ir.VoidType(), [c.llv, c.llv.as_pointer(), ir.IntType(32),
-                                                   c.llm])
-            fn = cgutils.get_or_insert_function(builder.module, fnty,
-                                                f"llvm.masked.store.v{c.W}f64.p0")
-            bits = builder.bitcast(mk, ir.IntType(c.W))
-            full = builder.icmp_unsigned("==", bits, ir.Constant(ir.IntType(c.W), (1 << c.W) - 1))
-            with builder.if_else(full, likely=True) as (every, some):
-                with every:
-                    builder.store(v, ptr, align=8)
-                with some:
-                    old = builder.load(ptr, align=8)
-                    builder.store(builder.select(mk, v, old), ptr, align=8)
+            if c.W == 4:  # AVX2: load the row, blend, store it whole
+                old = builder.load(ptr, align=8)
+                # an empty asm hides that old is the row itself, or LLVM folds the blend
+                # and the store back into the slow masked store
+                old = builder.asm(ir.FunctionType(c.llv, [c.llv]), "", "=x,0", [old],
+                                  side_effect=False)
+                builder.store(builder.select(mk, v, old), ptr, align=8)
+            else:  # AVX-512: a masked store is one fast instruction
+                fnty = ir.FunctionType(ir.VoidType(), [c.llv, c.llv.as_pointer(),
+                                                       ir.IntType(32), c.llm])
+                fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                                    f"llvm.masked.store.v{c.W}f64.p0")
+                builder.call(fn, [v, ptr, ir.Constant(ir.IntType(32), 8), mk])
             return context.get_dummy_value()
         return types.none(arr, row, val, m), codegen
     return mstore
