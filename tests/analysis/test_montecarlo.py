@@ -176,6 +176,7 @@ def test_a_row_reruns_from_its_own_config(tmp_path):
     assert bad.returncode == 2 and "run ids 0..3" in bad.stderr
 
 
+@pytest.mark.slow  # 40 s (a local cluster): .ci/run runs it under each engine path
 @pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
 def test_dask_local_cluster_equals_local_run(tmp_path):
     """A real LocalCluster with two worker processes computes the same table, row for row,

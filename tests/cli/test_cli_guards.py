@@ -110,6 +110,7 @@ def test_bench_quick_is_small(monkeypatch):
     assert seen["memory"] is False and seen["envs"] == (64,)
 
 
+@pytest.mark.slow  # 40 s: .ci/run runs it after the default test run
 def test_bench_runs_end_to_end(capsys):
     """The command itself, not a stand-in: a tiny benchmark prints its table and ratio
     (it once failed at its first line on a renamed helper, which the test above cannot see)."""
