@@ -247,7 +247,7 @@ def _yardstick(plants, ctrl, x0, *, t_final, dt, engine, log) -> MethodResult:
                              f"compile {compile_s:.0f} s")
 
 
-ENV_IDS = ("underact/RotaryPendulum-v0", "underact/CartPole-v0")
+BENCH_ENVS = ("underact/RotaryPendulum-v0", "underact/CartPole-v0")  # the balance tasks timed
 
 
 def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=print) -> list:
@@ -265,7 +265,7 @@ def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=prin
         return []
     register_envs()
     rows = []
-    for env_id in ENV_IDS:
+    for env_id in BENCH_ENVS:
         for n in sizes:
             env = gymnasium.make_vec(env_id, num_envs=int(n),
                                      vectorization_mode="vector_entry_point")

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..observers.rig import BALANCE_TOL, BALANCE_WINDOW
 from ..parts import wrap_angles
 
 __all__ = ["SilRun", "run_sil", "compile_export", "encoder_counts"]
@@ -68,8 +69,8 @@ def compile_export(directory, prefix: str, *, cc: str = "cc", extra=()) -> str:
 
 
 def run_sil(executable: str, true_plant, motor, x0, *, period: float, resolution: tuple,
-            t_final: float, dt: float = 1e-4, delay: int = 0, balance_tol: float = 0.05,
-            track_limit: float | None = None) -> SilRun:
+            t_final: float, dt: float = 1e-4, delay: int = 0,
+            balance_tol: float = BALANCE_TOL, track_limit: float | None = None) -> SilRun:
     """Run the controller process ``executable`` (an export's ``_sil`` driver) against the
     true plant ``true_plant`` (parameters) driven by the true motor ``motor``
     (:class:`~underact.elements.dc_motor.MotorParams`) from ``x0`` for ``t_final`` s."""
@@ -123,7 +124,7 @@ def run_sil(executable: str, true_plant, motor, x0, *, period: float, resolution
     if track_limit is not None and np.any(np.abs(x_arr[:, 0]) > track_limit):
         reason = reason or "track limit"
         diverged = True
-    last = t_arr >= t_arr[-1] - 1.0 + 1e-12
+    last = t_arr >= t_arr[-1] - BALANCE_WINDOW + 1e-12  # the rig loop's Balanced window
     wrapped = wrap_angles(x_arr[last, 2])
     reached = t_arr[-1] >= t_final - 1e-9
     balanced = bool(reached and not diverged and np.all(np.abs(wrapped) < balance_tol))

@@ -155,7 +155,6 @@ def sil_outcomes(export, executable: str, x0, *, n_sampled: int = 0, seed: int =
                          "max_abs_dq_u": float(np.max(np.abs(er.x[:k, 2] - s.x[:k, 2]))),
                          "engine_peak_volts": float(np.max(np.abs(
                              lr.elements[i][-1].volts(er.u, er.x[:, 1])))),
-                         "sil_peak_volts": float(np.max(np.abs(s.volts))) if s.volts.size
-                         else 0.0,
+                         "sil_peak_volts": s.metrics()["peak_abs_volts"],
                          "draw": lr.draws[i]})
     return rows
