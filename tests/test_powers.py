@@ -50,7 +50,13 @@ def test_even_denominator_rejected():
 
 @pytest.mark.parametrize("p", [0.3, 0.77, 1.0, 1.4])
 def test_compiled_spow_matches_spow_on_both_signs_and_zero(p):
-    xs = np.array([-2.5, -1e-9, 0.0, 1e-9, 0.7, 3.0])
+    """The compiled power is exp(p log|x|): within (1 + |p log|x||) units in the last place
+    of numpy's power (the rounding of p log|x|, its documented price), odd, 0 at 0."""
+    xs = np.array([-2.5, -1e-9, 0.0, 1e-9, 0.7, 3.0, -1e-300, 1e12])
     got = np.array([spow_nb(float(x), p) for x in xs])
-    np.testing.assert_allclose(got, spow(xs, p), rtol=1e-15, atol=0.0)
+    want = spow(xs, p)
+    nz = xs != 0.0
+    bound = 2.0 * np.finfo(float).eps * (1.0 + np.abs(p * np.log(np.abs(xs[nz]))))
+    assert np.all(np.abs(got[nz] - want[nz]) <= bound * np.abs(want[nz]))
     assert got[2] == 0.0 and got[0] < 0.0 < got[-1]
+    assert np.all(np.signbit(got[nz]) == np.signbit(xs[nz]))  # odd, also where it underflows

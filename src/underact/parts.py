@@ -50,7 +50,7 @@ from .errors import ConfigError
 
 __all__ = ["Hooks", "HookSpec", "CONTRACT", "pack", "pack_values", "layout", "field_index",
            "Plant", "NormalForm", "Controller", "Element", "Sensor", "Observer", "Disturbance",
-           "check_real", "sample_steps", "FASTMATH", "hook", "wrap_pi", "wrap_angles", "TWO_PI",
+           "check_real", "sample_steps", "FASTMATH", "hook", "uniform", "wrap_pi", "wrap_angles", "TWO_PI",
            "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED",
            "STATUS_CONTROLLER"]
 
@@ -81,9 +81,15 @@ def finite_check():
     return numba.njit(fastmath=False, _nrt=False)(_is_finite)
 
 
-def hook(func):
+def hook(func=None, *, inline: bool = False):
     """Compile a part's hook: ``numba.njit`` with the project's fast-math flags and without
-    reference counting (``_nrt=False``).
+    reference counting (``_nrt=False``). ``@hook`` or ``@hook(inline=True)``.
+
+    ``inline=True`` (numba's ``inline="always"``) puts the hook's code into each hook that
+    calls it, on the scalar path: a call passes every array as seven values (data, shape,
+    strides, ...), which costs more than the work of a small hook called in a loop
+    (measured: the RBF's weighted sum as a call made the scalar loop 12 % slower). The lane
+    path does not read it (the vectorizer writes its own lane versions).
 
     Not cached by numba on its own: numba's cache checks only the file of the function it
     compiles, so a hook calling a helper from another file (the law calls the RBF) would load
@@ -98,7 +104,11 @@ def hook(func):
     """
     import numba
 
-    return numba.njit(cache=False, fastmath=FASTMATH, _nrt=False)(func)
+    def compile_(f):
+        return numba.njit(cache=False, fastmath=FASTMATH, _nrt=False,
+                          inline="always" if inline else "never")(f)
+
+    return compile_ if func is None else compile_(func)
 
 
 TWO_PI = 2.0 * math.pi
@@ -111,6 +121,23 @@ def _wrap_pi(v):
 
 
 wrap_pi = hook(_wrap_pi)
+
+
+def _uniform(x):
+    """x itself, declared the same in every run of a batch: a structural size or offset read
+    from the parameters (a count of nodes, of levels, an offset into the work space).
+
+    On the scalar path and in exported C it is x. On the lane path a value read from a lane
+    array is one per run, and the vectorizer would treat it (and every offset computed from
+    it) as varying: gathers and scatters instead of row loads and stores, branches split by
+    lane. ``uniform(x)`` takes the first live lane's value instead and flags the block when
+    another lane differs; a flagged block runs again on the scalar path, so the result is
+    right either way. A loop bound or slice bound is made uniform the same way, without
+    this call."""
+    return x
+
+
+uniform = hook(_uniform)
 
 
 def wrap_angles(q):

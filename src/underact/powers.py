@@ -12,6 +12,7 @@ one of these two.  ``x**p`` on a negative float gives nan and is never used.
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import numpy as np
@@ -82,7 +83,11 @@ def spow_nb(x, p):
     """Compiled scalar :func:`spow` (0 at x = 0, never x**p of a negative x).
 
     Branch-free: one power and two selects, so that its lane version
-    (:mod:`underact.simulation.vectorize`) costs one vector power, not one per branch.
+    (:mod:`underact.simulation.vectorize`) costs one vector power, not one per branch. The
+    power is exp(p log|x|): glibc's vector log and exp together take 0.6 of the time of its
+    vector pow, 0.96 on the scalar path (measured on AVX2, docs/engine.md). The price is
+    the rounding of p log|x|: a relative error of about |p log|x|| units in the last place
+    (4e-15 at |x| = 1e-9, p = 1.5) where pow rounds to within one. log(0) = -inf gives 0.
     """
-    r = abs(x) ** p
+    r = math.exp(p * math.log(abs(x)))
     return r if x > 0.0 else (-r if x < 0.0 else 0.0)

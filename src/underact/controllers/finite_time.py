@@ -25,9 +25,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import ConfigError, check_fields
-from ..networks.rbf import RBFNetwork, grid_scratch_size, rbf_features_nb
+from ..networks.rbf import RBFNetwork, grid_scratch_size, rbf_weighted_nb
 from ..normal_forms.shape_variable import chain_coefficients, input_gain
-from ..parts import STATUS_CONTROLLER, Hooks, hook, layout, pack_values
+from ..parts import STATUS_CONTROLLER, Hooks, hook, layout, pack_values, uniform
 from ..powers import homogeneous_exponents, spow_nb
 from ..registry import register_kind
 from .base import ControllerBase
@@ -341,8 +341,8 @@ def _estimate_a(z, w, p, dw, o, work, sn, cs):  # noqa: C901, PLR0912 (a compile
 def _law(t, x, z, w, p, dw, scratch):
     """u of eq. (51) and Theta_hat' of eq. (55) on the scaled chain w = scale * z (eq. 14)."""
     n = int(p[_H.n])
-    m1 = int(p[_H.n_nodes]) + 1
-    nlev = int(p[_H.n_levels])
+    m1 = uniform(int(p[_H.n_nodes])) + 1  # structural sizes: one value per block of runs
+    nlev = uniform(int(p[_H.n_levels]))
     ozc = int(p[_H.o_zc])
     for i in range(n):
         scratch[ozc + i] = z[i]
@@ -364,13 +364,6 @@ def _law(t, x, z, w, p, dw, scratch):
     for k in range(1, n):
         e = spow_nb(zc[k] * p[o + k], p[oq + k]) + p[ob + k] * e
     q_n1 = p[oq + n]
-    # the features varpi_bar (eq. 13) land in scratch[0:m1]
-    feat = scratch
-    rbf_features_nb(zc, p, ob + n, ob + 2 * n, nlev, ob + 2 * n + nlev, m1 - 1,
-                    p[_H.inv_sigma2], scratch, m1)
-    th = 0.0
-    for i in range(m1):
-        th += w[i] * feat[i]
     # spow(e_n, q_{n+1}) and |e_n|^{2S} share one logarithm
     ae = abs(e)
     if ae > 0.0:
@@ -385,20 +378,18 @@ def _law(t, x, z, w, p, dw, scratch):
     else:
         v = 0.0
         drive = 0.0
+    # Theta_hat^T varpi_bar (eq. 12) and Theta_hat' = gamma (drive varpi_bar - leak Theta_hat)
+    # of eq. (55) in one pass over the features (eq. 13); the leak (sigma-modification) is a
+    # deviation from the paper, 0 by default
     g = p[_H.gamma]
-    leak = p[_H.leak]
-    if leak == 0.0:
-        gd = g * drive
-        for i in range(m1):
-            dw[i] = gd * feat[i]
-    else:  # sigma-modification (a deviation from the paper, off by default)
-        for i in range(m1):
-            dw[i] = g * (feat[i] * drive - leak * w[i])
+    th = rbf_weighted_nb(zc, p, ob + n, ob + 2 * n, nlev, ob + 2 * n + nlev, m1 - 1,
+                         p[_H.inv_sigma2], scratch, 0, w, g * drive, -(g * p[_H.leak]), dw)
     return -p[_H.sign] * (p[_H.beta_n_gain] + th * p[_H.g_theta]) * v  # (eq. 51)
 
 
 @hook
 def _check(w, p):
+    """|Theta_hat| > theta_max: the weights ran away (a status, the run stops)."""
     th2 = 0.0
     for i in range(int(p[_H.n_nodes]) + 1):
         th2 += w[i] * w[i]
@@ -488,12 +479,12 @@ class FiniteTimeController(ControllerBase):
 
     def _scratch_base(self) -> int:
         rbf = self.design.rbf
-        return rbf.n_weights + grid_scratch_size(rbf.n_inputs,
-                                                 len(rbf.levels) if rbf.is_grid else 0)
+        return grid_scratch_size(rbf.n_inputs, len(rbf.levels) if rbf.is_grid else 0)
 
     def scratch_size(self) -> int:
-        """Work space of the law: the M + 1 features of eq. (13), the factored Gaussians of
-        grid centres, and the n normal coordinates (corrected by a_hat when a is adapted)."""
+        """Work space of the law: the factored Gaussians of grid centres (the features of
+        eq. 13 themselves are never stored), and the n normal coordinates (corrected by
+        a_hat when a is adapted)."""
         # + the (corrected) z, + the estimator's 24 values of work space
         return self._scratch_base() + self.design.n + (24 if self.adapts_a else 0)
 

@@ -798,6 +798,10 @@ class _Function:
         if py.__name__ == "_is_finite" and py.__module__ == "underact.parts":
             (c, t), = args
             return f"(isfinite((double)({c})) != 0)", B
+        if py.__name__ == "_uniform" and py.__module__ == "underact.parts":
+            if len(args) != 1 or args[0][1] not in SCALARS:
+                self.fail(node, "uniform() of one number")
+            return args[0]
         types = tuple(t for _, t in args)
         name, ret, written = self.mod.function(obj, types)
         if not self.dry:

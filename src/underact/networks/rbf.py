@@ -19,7 +19,8 @@ import numpy as np
 
 from ..parts import hook
 
-__all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "grid_scratch_size"]
+__all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "rbf_weighted_nb",
+           "grid_scratch_size"]
 
 
 def grid_centers(levels, n: int) -> np.ndarray:
@@ -115,6 +116,13 @@ class RBFNetwork:
                 "levels": None if self.levels is None else list(self.levels)}
 
 
+# exp(x) below -708 is below the smallest normal double (2.2e-308); there glibc's vector exp
+# leaves its fast path and calls the scalar exp lane by lane (about 15 times slower per call,
+# measured on AVX2), so a Gaussian's exponent is clamped there: e^-708 = 3.3e-308 instead of
+# a subnormal number or 0, a difference no sum of features can show.
+GAUSS_FLOOR = -708.0
+
+
 @hook
 def _expand(g, g0, i0, i1, nlev, out, off):
     """out[off:off + nlev^(i1-i0)] = the products g[g0 + i nlev + l] over coordinates
@@ -131,30 +139,41 @@ def _expand(g, g0, i0, i1, nlev, out, off):
     return size
 
 
+@hook(inline=True)
+def _grid_halves(z, p, o_scale, o_levels, nlev, inv_sigma2, s, o_g):
+    """The Gaussians of grid centres, factored per coordinate (n K exponentials instead of
+    K^n): the first n//2 coordinates' products A and the others' B, expanded separately in
+    ``s[o_g:]``; returns (off_a, size_a, off_b, size_b). Feature a * size_b + b is
+    A[a] B[b] (itertools.product order)."""
+    n = z.shape[0]
+    for i in range(n):
+        zs = z[i] * p[o_scale + i]
+        for lv in range(nlev):
+            d = zs - p[o_levels + lv]
+            s[o_g + i * nlev + lv] = math.exp(max(-d * d * inv_sigma2, GAUSS_FLOOR))
+    h = n // 2
+    off_a = o_g + n * nlev
+    size_a = _expand(s, o_g, 0, h, nlev, s, off_a)
+    off_b = off_a + size_a
+    size_b = _expand(s, o_g, h, n, nlev, s, off_b)
+    return off_a, size_a, off_b, size_b
+
+
 @hook
 def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sigma2, s, o_g):
     """Compiled varpi_bar(z) of eq. (13) into s[0:M + 1] (the bias last); returns M.
 
     ``p[o_scale:o_scale + n]`` holds 1/input_scale; with grid centres (nlev > 0 levels at
-    ``p[o_levels:]``) the Gaussians factor per coordinate: n K exponentials instead of K^n.
-    The first n//2 coordinates' products A and the others' B are expanded separately in
-    ``s[o_g:]`` (n K + K^(n//2) + K^(n - n//2) values, :func:`grid_scratch_size`), then the
+    ``p[o_levels:]``) the Gaussians factor per coordinate (:func:`_grid_halves`, work space
+    ``s[o_g:]`` of n K + K^(n//2) + K^(n - n//2) values, :func:`grid_scratch_size`), then the
     features are A (outer) B in itertools.product order (the inner loop is contiguous).
     Otherwise ``p[o_centers:]`` holds the n_centers x n centres row by row. Offsets instead
     of slices: a slice costs a bounds computation on every call.
     """
     n = z.shape[0]
     if nlev > 0:
-        for i in range(n):
-            zs = z[i] * p[o_scale + i]
-            for lv in range(nlev):
-                d = zs - p[o_levels + lv]
-                s[o_g + i * nlev + lv] = math.exp(-d * d * inv_sigma2)
-        h = n // 2
-        off_a = o_g + n * nlev
-        size_a = _expand(s, o_g, 0, h, nlev, s, off_a)
-        off_b = off_a + size_a
-        size_b = _expand(s, o_g, h, n, nlev, s, off_b)
+        off_a, size_a, off_b, size_b = _grid_halves(z, p, o_scale, o_levels, nlev,
+                                                    inv_sigma2, s, o_g)
         for a in range(size_a):
             ga = s[off_a + a]
             base = a * size_b
@@ -168,9 +187,55 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
         for j in range(n):
             d = z[j] * p[o_scale + j] - p[o_centers + i * n + j]
             d2 += d * d
-        s[i] = math.exp(-d2 * inv_sigma2)
+        s[i] = math.exp(max(-d2 * inv_sigma2, GAUSS_FLOOR))
     s[n_centers] = 1.0
     return n_centers
+
+
+@hook(inline=True)
+def rbf_weighted_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sigma2, s, o_g,
+                    w, c_f, c_w, dw):
+    """Theta_hat^T varpi_bar(z) (eq. 12, w = Theta_hat, the bias last) and, in the same pass,
+    dw[i] = c_f varpi_bar_i + c_w w[i] (the adaptive law of eq. 55 with c_f = gamma times
+    its drive, c_w = -gamma times the leak); the features are never stored.
+
+    The same features as :func:`rbf_features_nb` (the same arguments, and ``s[o_g:]`` as
+    work space of grid centres). On a grid the sum runs per row of the outer product A x B,
+    sum_a (sum_b w_ab varpi_ab): short chains of additions that the CPU overlaps, instead
+    of one chain through all M + 1 terms. That rounds differently from one sequential sum,
+    by a few units in the last place. The leak's term is a second pass, only where
+    c_w != 0.
+    """
+    n = z.shape[0]
+    th = 0.0
+    if nlev > 0:
+        off_a, size_a, off_b, size_b = _grid_halves(z, p, o_scale, o_levels, nlev,
+                                                    inv_sigma2, s, o_g)
+        for a in range(size_a):
+            ga = s[off_a + a]
+            base = a * size_b
+            part = 0.0
+            for b in range(size_b):
+                f = ga * s[off_b + b]
+                part += w[base + b] * f
+                dw[base + b] = c_f * f
+            th += part
+        size = size_a * size_b
+    else:
+        for i in range(n_centers):
+            d2 = 0.0
+            for j in range(n):
+                d = z[j] * p[o_scale + j] - p[o_centers + i * n + j]
+                d2 += d * d
+            f = math.exp(max(-d2 * inv_sigma2, GAUSS_FLOOR))
+            th += w[i] * f
+            dw[i] = c_f * f
+        size = n_centers
+    dw[size] = c_f
+    if c_w != 0.0:  # the leak (sigma-modification)
+        for i in range(size + 1):
+            dw[i] += c_w * w[i]
+    return th + w[size]
 
 
 def grid_scratch_size(n: int, n_levels: int) -> int:

@@ -52,6 +52,14 @@ construct                              in the lane version
 ``abs min max int float bool``         by the kinds of their arguments
 a call of another hook                 its lane version, specialised on which
                                        arguments vary
+``uniform(x)``                         (:func:`underact.parts.uniform`) the first live
+                                       lane's value, the block flagged when another
+                                       lane differs: a count or offset read from the
+                                       parameters, so that what it bounds or offsets
+                                       stays uniform
+``for i in range(..): acc += e``       four partial sums and a remainder loop
+                                       (:mod:`.reductions`): four short chains of
+                                       additions instead of one long one
 =====================================  ==============================================
 """
 

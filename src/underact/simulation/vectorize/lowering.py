@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from ...parts import FASTMATH_SOURCE
 from ..lanes import MATH_FUNCTIONS
 from .kinds import UNIFORM, VARYING, Kind, Unsupported, is_varying, join, varying
+from .reductions import split_reductions
 
 if TYPE_CHECKING:  # the module that calls the lowering
     from .module import LaneModule
@@ -42,7 +43,7 @@ class _Lowering:
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
                  lname: str, qualname: str, work: tuple = ()):
         self.mod = mod
-        self.fdef = fdef
+        self.fdef = split_reductions(fdef)  # sums over loops as four partial sums
         self.g = g
         self.lname = lname
         self.qualname = qualname
@@ -186,13 +187,19 @@ class _Lowering:
                 return ("builtin", f.id)
             py = getattr(obj, "py_func", None)
             if py is not None:
-                if py.__name__ == "_is_finite" and py.__module__ == "underact.parts":
+                if py.__module__ == "underact.parts" and py.__name__ == "_is_finite":
                     return ("math", "isfinite")
+                if py.__module__ == "underact.parts" and py.__name__ == "_uniform":
+                    return ("uniform", None)
                 return ("hook", obj)
         raise Unsupported(f"{self.qualname}: call of {ast.dump(f)}")
 
     def _call_kind(self, what, obj, ks):  # noqa: PLR0911 (one return per callee's rule)
         """The kind of a call's value from its callee and its arguments' kinds."""
+        if what == "uniform":  # underact.parts.uniform: the first lane's value, checked
+            if len(ks) != 1 or ks[0] not in (Kind.UI, Kind.U, Kind.I, Kind.V):
+                raise Unsupported(f"{self.qualname}: uniform() of one number")
+            return {Kind.I: Kind.UI, Kind.V: Kind.U}.get(ks[0], ks[0])
         if what == "math":
             name = _NUMPY_NAMES.get(obj, obj)
             if name == "isfinite":
@@ -715,6 +722,8 @@ class _Lowering:
 
     def call(self, what, obj, args, k, ind, cm):  # noqa: C901, PLR0911 (one return per callee's rule)
         """The code of a call of kind k with its arguments' (code, kind)."""
+        if what == "uniform":
+            return self.coerce(args[0][0], args[0][1], k, ind, cm), k
         if what == "math":
             name = _NUMPY_NAMES.get(obj, obj)
             if k in UNIFORM:
