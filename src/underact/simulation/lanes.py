@@ -804,11 +804,13 @@ def fma_peak(n, out):
 '''
 
 
-def fp64_peak(threads: int | None = None, seconds: float = 0.5) -> dict:
+def fp64_peak(threads: int | None = None, seconds: float = 0.5, repeats: int = 5) -> dict:
     """Measured FP64 peak of this machine's cores: independent chains of vector fused
     multiply-adds (16 in flight per thread, to cover the FMA latency on every port), on as
-    many threads as numba uses. Returns flops per second in all and per thread, the width
-    and the thread count."""
+    many threads as numba uses; the best of ``repeats`` timings of about ``seconds`` each (a
+    peak is a maximum: a host that takes the cores away for part of one timing would
+    otherwise lower it, and raise every fraction of it). Returns flops per second in all
+    and per thread, the width and the thread count."""
     import time
 
     import numpy as np
@@ -837,6 +839,10 @@ def fp64_peak(threads: int | None = None, seconds: float = 0.5) -> dict:
         if wall > seconds or n > 1 << 34:
             break
         n *= 4
+    for _ in range(repeats - 1):
+        t0 = time.perf_counter()
+        g["fma_peak"](n, out)
+        wall = min(wall, time.perf_counter() - t0)
     flops = 2.0 * W * chains * n * threads / wall
     return {"flops_per_s": flops, "per_thread": flops / threads, "width": W,
             "threads": threads, "note": f"{chains} chains of {W}-wide FMA per thread"}
