@@ -11,7 +11,9 @@ import pytest
 from underact.networks.rbf import GAUSS_FLOOR, RBFNetwork, grid_scratch_size, rbf_features_nb, rbf_weighted_nb
 
 
-def _net(grid: bool):
+def rbf_case(grid: bool):
+    """A network of uneven levels, sigma != 1 and unequal input scales (a grid, or the
+    same centres as a general list), its packed parameters and its number of levels."""
     net = RBFNetwork.grid(4, levels=(-1.5, 0.0, 0.4, 2.0), sigma=0.6,
                           input_scale=(0.5, 4.0, 1.5, 8.0))
     if not grid:
@@ -28,7 +30,7 @@ def test_weighted_sum_and_rates_match_eq12_and_eq55(grid, c_w):
     """Theta^T varpi_bar(z) and c_f varpi_bar + c_w Theta, the features from numpy's
     eq. (13): to round-off (a Gaussian far out, exp(-45), is relative-sensitive to the last
     bit of its exponent, hence 1e-12 as for the features themselves)."""
-    net, p, nlev = _net(grid)
+    net, p, nlev = rbf_case(grid)
     rng = np.random.default_rng(11)
     s = np.empty(grid_scratch_size(4, nlev) + 1)
     for zi in rng.normal(size=(20, 4)) * np.array(net.input_scale):
@@ -47,7 +49,7 @@ def test_far_from_every_centre_the_features_sit_at_the_floor():
     exp(GAUSS_FLOOR) (about 3.3e-308, a normal double), the sum is the bias weight's, and
     nothing is inf or nan."""
     for grid in (True, False):
-        net, p, nlev = _net(grid)
+        net, p, nlev = rbf_case(grid)
         z = np.array([40.0, -400.0, 60.0, 900.0])
         s = np.empty(net.n_weights + grid_scratch_size(4, nlev))
         m = rbf_features_nb(z, p, 0, 4, nlev, 4 + nlev, net.n_nodes, 1.0 / net.sigma**2, s,

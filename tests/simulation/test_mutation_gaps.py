@@ -20,6 +20,8 @@ from underact.plants import RotaryPendulum
 from underact.scenarios import get_scenario
 from underact.simulation.reference import reference_law
 
+from ..networks.test_rbf_weighted import rbf_case
+
 NEAR_X0 = get_scenario("near-upright").x0
 
 
@@ -66,13 +68,8 @@ def test_compiled_rbf_features_match_eq13(grid):
     """varpi_bar(z) of eq. (13), exp(-|z/s - c_i|^2 / sigma^2) and the bias 1, for sigma != 1,
     uneven levels and input scales: the compiled features (grid and general centres) against
     the direct numpy evaluation."""
-    net = RBFNetwork.grid(4, levels=(-1.5, 0.0, 0.4, 2.0), sigma=0.6,
-                          input_scale=(0.5, 4.0, 1.5, 8.0))
-    if not grid:
-        net = RBFNetwork(centers=net.centers, sigma=net.sigma, input_scale=net.input_scale)
+    net, p, _ = rbf_case(grid)
     levels = np.asarray(net.levels if grid else (), float)
-    centers = np.zeros(0) if grid else net.centers_array().ravel()
-    p = np.concatenate([1.0 / np.asarray(net.input_scale), levels, centers])
     rng = np.random.default_rng(5)
     z = rng.normal(size=(25, 4)) * np.array(net.input_scale)
     s = np.empty(net.n_weights + grid_scratch_size(4, len(levels)))

@@ -140,6 +140,17 @@ def _expand(g, g0, i0, i1, nlev, out, off):
 
 
 @hook(inline=True)
+def _centre_gauss(z, p, o_scale, o_c, inv_sigma2):
+    """exp(-|z/s - c|^2 / sigma^2) for the centre c at p[o_c:o_c + n] (eq. 13), its exponent
+    floored at GAUSS_FLOOR."""
+    d2 = 0.0
+    for j in range(z.shape[0]):
+        d = z[j] * p[o_scale + j] - p[o_c + j]
+        d2 += d * d
+    return math.exp(max(-d2 * inv_sigma2, GAUSS_FLOOR))
+
+
+@hook(inline=True)
 def _grid_halves(z, p, o_scale, o_levels, nlev, inv_sigma2, s, o_g):
     """The Gaussians of grid centres, factored per coordinate (n K exponentials instead of
     K^n): the first n//2 coordinates' products A and the others' B, expanded separately in
@@ -183,11 +194,7 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
         s[size] = 1.0
         return size
     for i in range(n_centers):
-        d2 = 0.0
-        for j in range(n):
-            d = z[j] * p[o_scale + j] - p[o_centers + i * n + j]
-            d2 += d * d
-        s[i] = math.exp(max(-d2 * inv_sigma2, GAUSS_FLOOR))
+        s[i] = _centre_gauss(z, p, o_scale, o_centers + i * n, inv_sigma2)
     s[n_centers] = 1.0
     return n_centers
 
@@ -223,11 +230,7 @@ def rbf_weighted_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
         size = size_a * size_b
     else:
         for i in range(n_centers):
-            d2 = 0.0
-            for j in range(n):
-                d = z[j] * p[o_scale + j] - p[o_centers + i * n + j]
-                d2 += d * d
-            f = math.exp(max(-d2 * inv_sigma2, GAUSS_FLOOR))
+            f = _centre_gauss(z, p, o_scale, o_centers + i * n, inv_sigma2)
             th += w[i] * f
             dw[i] = c_f * f
         size = n_centers
