@@ -50,8 +50,8 @@ from .errors import ConfigError
 
 __all__ = ["Hooks", "HookSpec", "CONTRACT", "pack", "pack_values", "layout", "field_index",
            "Plant", "NormalForm", "Controller", "Element", "Sensor", "Observer", "Disturbance",
-           "check_real", "sample_steps", "FASTMATH", "hook", "uniform", "wrap_pi", "wrap_angles", "TWO_PI",
-           "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED",
+           "check_real", "sample_steps", "FASTMATH", "hook", "uniform", "wrap_pi", "wrap_angles",
+           "TWO_PI", "STATUS_RUNNING", "STATUS_DOMAIN", "STATUS_NONFINITE", "STATUS_STOPPED",
            "STATUS_CONTROLLER"]
 
 # Run status codes. Codes >= STATUS_CONTROLLER belong to a controller's check() hook.
@@ -88,8 +88,10 @@ def hook(func=None, *, inline: bool = False):
     ``inline=True`` (numba's ``inline="always"``) puts the hook's code into each hook that
     calls it, on the scalar path: a call passes every array as seven values (data, shape,
     strides, ...), which costs more than the work of a small hook called in a loop
-    (measured: the RBF's weighted sum as a call made the scalar loop 12 % slower). The lane
-    path does not read it (the vectorizer writes its own lane versions).
+    (measured on the benchmark loop's scalar path: with the RBF's weighted sum inlined it ran
+    at 1.12 times the speed of the commit before, as a call at 0.96; inlining the grid's
+    expansion or the whole law made it about 20 % slower, so it is used where it was measured
+    to pay). The lane path does not read it (the vectorizer writes its own lane versions).
 
     Not cached by numba on its own: numba's cache checks only the file of the function it
     compiles, so a hook calling a helper from another file (the law calls the RBF) would load

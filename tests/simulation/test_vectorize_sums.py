@@ -50,6 +50,18 @@ def short_sum(x, y):
 
 
 @hook
+def empty_ranges(x, y):
+    acc = x
+    for k in range(5, 2):  # hi < lo: no term, also after the split
+        acc += y * k
+    for k in range(3, 3):
+        acc -= y * k
+    for k in range(2, 9):  # lo > 0: 7 = 4 + 3 terms
+        acc += y / k
+    return acc
+
+
+@hook
 def two_statements(x, y):
     acc = 0.0
     for k in range(9):
@@ -76,7 +88,7 @@ def test_only_plain_sums_are_split():
     PARTS partial sums and a remainder loop; a loop body of two statements or a term that
     reads the sum stays as written."""
     assert PARTS == 4
-    for h in (sum_of_eleven, minus_in_a_branch, short_sum):
+    for h in (sum_of_eleven, minus_in_a_branch, short_sum, empty_ranges):
         src = _split_source(h)
         assert "_r1_1" in src and "_r1_3" in src and ", 4)" in src, src
     for h in (two_statements, reads_its_sum):
@@ -86,8 +98,8 @@ def test_only_plain_sums_are_split():
 @lanes_only
 @pytest.mark.engine_path
 @pytest.mark.parametrize("width", WIDTHS)
-@pytest.mark.parametrize("h", [sum_of_eleven, minus_in_a_branch, short_sum, two_statements,
-                               reads_its_sum], ids=lambda h: h.__name__)
+@pytest.mark.parametrize("h", [sum_of_eleven, minus_in_a_branch, short_sum, empty_ranges,
+                               two_statements, reads_its_sum], ids=lambda h: h.__name__)
 def test_a_split_sum_equals_the_scalar_sum(width, h):
     """The lane version of each hook against the scalar hook lane by lane: the same terms
     summed in another order, so equal to a few units in the last place (the loops left as
@@ -99,7 +111,7 @@ def test_a_split_sum_equals_the_scalar_sum(width, h):
     out, nu = np.full_like(x, np.nan), np.zeros(1)
     _lane_runner(width, mod.globals[name])(x, y, out, nu)
     want = np.vectorize(h)(x, y)
-    split = h in (sum_of_eleven, minus_in_a_branch, short_sum)
+    split = h in (sum_of_eleven, minus_in_a_branch, short_sum, empty_ranges)
     np.testing.assert_allclose(out, want, rtol=1e-13 if split else 1e-15,
                                atol=1e-13 if split else 1e-15)
     assert ("_r1_1" in mod.source()) == split

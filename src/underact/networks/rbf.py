@@ -20,7 +20,7 @@ import numpy as np
 from ..parts import hook
 
 __all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "rbf_weighted_nb",
-           "grid_scratch_size"]
+           "grid_scratch_size", "GAUSS_FLOOR"]
 
 
 def grid_centers(levels, n: int) -> np.ndarray:

@@ -12,7 +12,7 @@ loads and multiplies need under 100.
 inference, into the same sum over four partial sums::
 
     for i in range(lo, hi):          _r1 = 0.0; _r2 = 0.0; _r3 = 0.0
-        acc += e(i)          ->      for i in range(lo, q, 4):        # q = lo + 4 k
+        acc += e(i)          ->      for i in range(lo, q, 4):        # q = lo + 4 k <= hi
                                          acc += e(i); _r1 += e(i + 1)
                                          _r2 += e(i + 2); _r3 += e(i + 3)
                                      for i in range(q, hi):
@@ -109,10 +109,13 @@ def _rewrite(st, names) -> list:
         return ast.Call(func=ast.Name(id="range", ctx=ast.Load()), args=list(a), keywords=[])
 
     out = [assign(p, ast.Constant(value=0.0)) for p in parts]
-    # q = lo + (hi - lo) // PARTS * PARTS; lo and hi are written out where they are used
-    # (pure uniform ints), not bound to names: a loop bound assigned under a varying branch
-    # is not allowed
-    span = ast.BinOp(left=copy.deepcopy(hi), op=ast.Sub(), right=copy.deepcopy(lo))
+    # q = lo + max(hi - lo, 0) // PARTS * PARTS (an empty range stays empty: hi < lo would
+    # otherwise put q below lo); lo and hi are written out where they are used (pure uniform
+    # ints), not bound to names: a loop bound assigned under a varying branch is not allowed
+    span = ast.Call(func=ast.Name(id="max", ctx=ast.Load()),
+                    args=[ast.BinOp(left=copy.deepcopy(hi), op=ast.Sub(),
+                                    right=copy.deepcopy(lo)), ast.Constant(value=0)],
+                    keywords=[])
     whole = ast.BinOp(left=ast.BinOp(left=span, op=ast.FloorDiv(),
                                      right=ast.Constant(value=PARTS)),
                       op=ast.Mult(), right=ast.Constant(value=PARTS))
