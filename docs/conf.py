@@ -61,7 +61,8 @@ nitpick_ignore_regex = [
     # the standard library and the third-party packages underact builds on
     (r"py:.*", r"(numpy|np|numpy\.typing|npt|scipy|pandas|pd|pyarrow|pa|matplotlib|mpl|plt"
                r"|numba|nb|control|sympy|sp|gymnasium|gym|mujoco|dask|distributed|tqdm"
-               r"|argparse|collections|collections\.abc|concurrent\.futures|dataclasses|enum|fractions"
+               r"|argparse|ast|collections|collections\.abc|concurrent\.futures|dataclasses|enum"
+               r"|fractions"
                r"|io|os|pathlib|subprocess|types|typing|typing_extensions|warnings)\..*"),
     # builtins and the typing names annotations use without a module
     (r"py:.*", r"(None|True|False|int|float|complex|bool|str|bytes|object|type|list|tuple"
