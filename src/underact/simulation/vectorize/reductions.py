@@ -41,7 +41,7 @@ PARTS = 4  # partial sums per split loop
 _PURE_BUILTINS = {"abs", "min", "max", "float"}
 
 
-def _pure(node, acc: str, loop_var: str) -> bool:
+def _pure(node, acc: str) -> bool:
     """Whether ``node`` is a term that can be evaluated for i + 1, i + 2, ... in any order:
     it does not read the sum and calls only math functions."""
     for n in ast.walk(node):
@@ -85,7 +85,7 @@ def _match(st):
             and isinstance(body.op, ast.Add | ast.Sub)):
         return None
     i, acc = st.target.id, body.target.id
-    if acc == i or not _pure(body.value, acc, i):
+    if acc == i or not _pure(body.value, acc):
         return None
     return i, st.iter.args, acc, body.op, body.value
 
