@@ -84,10 +84,12 @@ def spow_nb(x, p):
 
     Branch-free: one power and two selects, so that its lane version
     (:mod:`underact.simulation.vectorize`) costs one vector power, not one per branch. The
-    power is exp(p log|x|): glibc's vector log and exp together take 0.6 of the time of its
-    vector pow, 0.96 on the scalar path (measured on AVX2, docs/engine.md). The price is
-    the rounding of p log|x|: a relative error of about |p log|x|| units in the last place
-    (4e-15 at |x| = 1e-9, p = 1.5) where pow rounds to within one. log(0) = -inf gives 0.
+    power is exp(p log|x|): glibc's vector log and exp together take 0.59-0.66 of the time
+    of its vector pow, libm's scalar ones 0.92 of scalar pow's (AVX2,
+    ``python benchmarks/power_cost.py``).
+    The price is the rounding of p log|x|: a relative error of up to about |p log|x||
+    units in the last place where pow rounds to within one (at most 6.4e-15 relative over
+    2000 random |x| in 1e-12..1e4 and p in 0.3..2). log(0) = -inf gives 0.
     """
     r = math.exp(p * math.log(abs(x)))
     return r if x > 0.0 else (-r if x < 0.0 else 0.0)

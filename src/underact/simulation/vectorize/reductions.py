@@ -23,9 +23,9 @@ inference, into the same sum over four partial sums::
 
 The terms are the same; only the order of the additions changes (as the scalar path's
 LLVM changes it), which moves a sum by a few units in its last place. A loop of fewer than
-four terms runs as written and then adds three zeros. Only a plain sum is rewritten: a loop with a
-step, an ``else``, any other statement in its body, a term that reads the sum itself or
-calls anything but a math function, stays as written.
+four terms runs as written and then adds three zeros. Only a plain sum is rewritten: a loop
+with a step, an ``else``, any other statement in its body, a term that reads the sum
+itself or calls anything but a math function, stays as written.
 """
 
 from __future__ import annotations

@@ -1,0 +1,97 @@
+"""What spow_nb's power costs: |x|^p as one pow against exp(p log|x|), side by side in one run,
+on the scalar path (libm, in a numba loop) and on the lane path (glibc's libmvec, W runs per
+vector, where the CPU has it). Three independent powers per iteration, as the finite-time law
+has (one per e_k of eq. 14). Prints ns per power and the ratio.
+
+    python benchmarks/power_cost.py
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from underact.parts import FASTMATH
+from underact.simulation.lanes import lane_ops, lane_support
+
+N = 200_000
+
+
+def _best_ns(f, *args, per: int) -> float:
+    f(10, *args)
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        f(N, *args)
+        best = min(best, time.perf_counter() - t0)
+    return best / (N * per) * 1e9
+
+
+@numba.njit(fastmath=FASTMATH)
+def _scalar_pow(n, xs, ps):
+    acc = 0.0
+    for _ in range(n):
+        for j in range(xs.size):
+            acc += abs(xs[j] + acc * 1e-300) ** ps[j]
+    return acc
+
+
+@numba.njit(fastmath=FASTMATH)
+def _scalar_explog(n, xs, ps):
+    acc = 0.0
+    for _ in range(n):
+        for j in range(xs.size):
+            acc += math.exp(ps[j] * math.log(abs(xs[j] + acc * 1e-300)))
+    return acc
+
+
+_LANES = '''
+@numba.njit(fastmath=FASTMATH)
+def lane_pow(n, p1, p2, p3):
+    acc = V_bc(0.0)
+    for _ in range(n):
+        x = V_add(V_mul(acc, 1e-300), 0.37)
+        acc = V_add(acc, V_add(V_pow(x, p1), V_add(V_pow(V_add(x, 0.1), p2),
+                                                   V_pow(V_add(x, 0.2), p3))))
+    return V_lane(acc, 0)
+
+
+@numba.njit(fastmath=FASTMATH)
+def lane_explog(n, p1, p2, p3):
+    acc = V_bc(0.0)
+    for _ in range(n):
+        x = V_add(V_mul(acc, 1e-300), 0.37)
+        acc = V_add(acc, V_add(V_exp(V_mul(p1, V_log(x))),
+                               V_add(V_exp(V_mul(p2, V_log(V_add(x, 0.1)))),
+                                     V_exp(V_mul(p3, V_log(V_add(x, 0.2)))))))
+    return V_lane(acc, 0)
+'''
+
+
+def main() -> int:
+    numba.set_num_threads(1)
+    ps = np.array([1 / 0.857, 1 / 0.714, 1 / 0.571])
+    xs = np.array([0.37, 0.47, 0.57])
+    rows = [("scalar (libm)", _best_ns(_scalar_pow, xs, ps, per=3),
+             _best_ns(_scalar_explog, xs, ps, per=3))]
+    support = lane_support()
+    if support.available:
+        g = {f"V_{k}": v for k, v in lane_ops(support.width).items()}
+        g.update(numba=numba, FASTMATH=FASTMATH)
+        exec(compile(_LANES, "<power_cost lanes>", "exec"), g)
+        rows.append((f"lanes ({support.width} runs, {support.isa}; ns per vector)",
+                     _best_ns(g["lane_pow"], *ps, per=3),
+                     _best_ns(g["lane_explog"], *ps, per=3)))
+    else:
+        print(f"no lane path here: {support.reason}")
+    print(f"{'path':44s} {'pow (ns)':>9s} {'exp(p log) (ns)':>16s} {'ratio':>6s}")
+    for name, a, b in rows:
+        print(f"{name:44s} {a:9.1f} {b:16.1f} {b / a:6.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
