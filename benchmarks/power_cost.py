@@ -3,6 +3,10 @@ on the scalar path (libm, in a numba loop) and on the lane path (glibc's libmvec
 vector, where the CPU has it). Three independent powers per iteration, as the finite-time law
 has (one per e_k of eq. 14). Prints ns per power and the ratio.
 
+Then, on the lane path, the lanes' atanh (the normal form's artanh(sin q_u), eq. 7): libmvec's
+own vector atanh against the lane operation V_atanh, log1p(2|x| / (1 - |x|)) / 2 on
+libmvec's vector log1p (what the lanes use where libmvec has log1p).
+
     python benchmarks/power_cost.py
 """
 
@@ -70,6 +74,27 @@ def lane_explog(n, p1, p2, p3):
     return V_lane(acc, 0)
 '''
 
+_ATANH = '''
+@numba.njit(fastmath=FASTMATH)
+def lane_mvec_atanh(n, c):
+    acc = V_bc(0.0)
+    for _ in range(n):
+        x = V_add(V_mul(acc, 1e-300), c)
+        acc = V_add(acc, V_add(V_mvec_atanh(x), V_add(V_mvec_atanh(V_add(x, 0.01)),
+                                                      V_mvec_atanh(V_add(x, 0.02)))))
+    return V_lane(acc, 0)
+
+
+@numba.njit(fastmath=FASTMATH)
+def lane_atanh(n, c):
+    acc = V_bc(0.0)
+    for _ in range(n):
+        x = V_add(V_mul(acc, 1e-300), c)
+        acc = V_add(acc, V_add(V_atanh(x), V_add(V_atanh(V_add(x, 0.01)),
+                                                 V_atanh(V_add(x, 0.02)))))
+    return V_lane(acc, 0)
+'''
+
 
 def main() -> int:
     numba.set_num_threads(1)
@@ -90,6 +115,15 @@ def main() -> int:
     print(f"{'path':44s} {'pow (ns)':>9s} {'exp(p log) (ns)':>16s} {'ratio':>6s}")
     for name, a, b in rows:
         print(f"{name:44s} {a:9.1f} {b:16.1f} {b / a:6.2f}")
+    if support.available and "log1p" in support.vector_math and "atanh" in support.vector_math:
+        from underact.simulation import lanes as L  # libmvec's own atanh, beside V_atanh
+
+        g["V_mvec_atanh"] = L._vector_math(L._Ctx(support.width), L._isa(support.width),
+                                           "atanh", 1)
+        exec(compile(_ATANH, "<power_cost atanh>", "exec"), g)
+        a, b = _best_ns(g["lane_mvec_atanh"], 0.3, per=3), _best_ns(g["lane_atanh"], 0.3, per=3)
+        print(f"{'lanes: atanh (ns per vector)':44s} {'libmvec':>9s} {'log1p form':>16s}")
+        print(f"{'':44s} {a:9.1f} {b:16.1f} {b / a:6.2f}")
     return 0
 
 

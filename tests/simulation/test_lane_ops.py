@@ -147,6 +147,36 @@ def test_vector_math_against_numpy(width, name):
 
 
 @pytest.mark.parametrize("width", WIDTHS)
+def test_atanh_over_its_whole_domain(width):
+    """atanh on the lanes (log1p of 2|x|/(1 - |x|) where libmvec has log1p) against numpy
+    over (-1, 1), within 3 ulp of the value even next to -1 and 1 (where the normal form's
+    artanh(sin q_u) goes as q_u nears pi/2) and for tiny x; atanh(+-1) = +-inf, nan outside
+    [-1, 1] and for nan."""
+    ops = lane_ops(width)
+    op, load, store = ops["atanh"], ops["load"], ops["mstore"]
+    rng = np.random.default_rng(5)
+    inner = np.concatenate([rng.uniform(-1, 1, 4000), 1 - np.logspace(-15, -1, 200),
+                            -1 + np.logspace(-15, -1, 200), np.logspace(-300, -1, 200),
+                            -np.logspace(-300, -1, 200)])
+    edge = np.array([1.0, -1.0, 1.5, -2.0, NAN, 0.0, 1e-310, -1e-310])
+    xs = np.concatenate([inner, edge])
+    xs = np.ascontiguousarray(np.resize(xs, (-(-xs.size // width), width)))
+    out = np.empty_like(xs)
+
+    @numba.njit
+    def k(a, o):
+        for r in range(a.shape[0]):
+            store(o, r, op(load(a, r)), True)
+    k(xs, out)
+    with np.errstate(all="ignore"):
+        want = np.arctanh(xs)
+    fin = np.isfinite(want)
+    ulp = np.abs(out[fin] - want[fin]) / np.spacing(np.abs(want[fin]))
+    assert ulp.max() <= 3.0
+    np.testing.assert_array_equal(out[~fin], want[~fin])
+
+
+@pytest.mark.parametrize("width", WIDTHS)
 def test_masks_select_and_reductions(width):
     ops = lane_ops(width)
     load, store, tofloat, tomask = ops["load"], ops["mstore"], ops["tofloat"], ops["tomask"]

@@ -76,8 +76,10 @@ def test_lanes_match_scalar_to_1e9_before_the_rk4_windows(bench_loop, qube_entry
 @needs_lanes
 def test_lanes_give_the_scalar_outcomes_over_the_whole_run(bench_loop):
     """Through RK4's unstable windows: the same outcomes, and times within what round-off
-    alone does to the scalar path (x0 scaled by 1 +- 1e-15, 1 +- 3e-15), at least two steps;
-    every metric within the documented cross-path tolerances."""
+    alone does to the scalar path (x0 scaled by 1 + d for eight d of +-1e-15 to +-5e-15:
+    the settling times of two of these runs move by up to 5 steps with d, so fewer draws
+    under-estimate the spread), at least two steps; every metric within the documented
+    cross-path tolerances."""
     plants, ctrl, x0 = bench_loop
     kw = dict(t_final=4.0, dt=1e-4)
     a = ua.simulate(plants, ctrl, x0, lanes=W, **kw)
@@ -86,7 +88,7 @@ def test_lanes_give_the_scalar_outcomes_over_the_whole_run(bench_loop):
     assert list(da["settled"]) == list(db["settled"])
     assert da["settled"].sum() >= 3  # the comparison is about runs that settle
     tol = 2 * kw["dt"]
-    for d in (1e-15, -1e-15, 3e-15, -3e-15):
+    for d in (1e-15, -1e-15, 2e-15, -2e-15, 3e-15, -3e-15, 5e-15, -5e-15):
         dc = ua.simulate(plants, ctrl, x0 * (1 + d), lanes=1, **kw).to_pandas()
         assert list(dc["settled"]) == list(db["settled"])
         for c in ("settling_time_s", "divergence_time_s"):

@@ -355,7 +355,8 @@ def _law(t, x, z, w, p, dw, scratch):
         scratch[ozc + 1] = z[1] + da * z[3] / cs
     zc = scratch[ozc:ozc + n]
     # p[o:] = scale (n), 1/q_1..1/q_n and q_{n+1} (n + 1), beta_pow (n), inv_scale (n),
-    # levels, centres
+    # then a grid's levels with their step and ratio (RBFNetwork.packed_levels), or the
+    # centres (read only without a grid, where nlev = 0)
     o = _HS
     oq = o + n
     ob = oq + n + 1
@@ -549,7 +550,8 @@ class FiniteTimeController(ControllerBase):
         """The law's parameters: a header of scalars (sign(phi_n), the gains of eq. (51), 2S
         and the other constants of eq. (55), the RBF's sizes and 1/sigma^2, the estimator's
         constants), then the chain scaling, 1/q_1..1/q_n and q_{n+1}, beta_{k-1}^{1/q_k}
-        (eq. 14), 1/input_scale and the RBF's levels or centres."""
+        (eq. 14), 1/input_scale and the RBF's levels (with their step and ratio) or
+        centres."""
         d, g, rbf = self.design, self.gains, self.design.rbf
         head = {"sign": g.phi_n_sign, "beta_n_gain": g.beta[-1] * g.g_beta,
                 "g_theta": g.g_theta, "two_s": 2.0 * d.S,
@@ -570,7 +572,7 @@ class FiniteTimeController(ControllerBase):
         inv_q = np.concatenate([1.0 / g.q[:d.n], g.q[d.n:]])  # the law divides by none
         return pack_values(_H, head, extra=(g.scale, inv_q, g.beta_pow,
                                             1.0 / np.asarray(rbf.input_scale, float),
-                                            rbf.levels if rbf.is_grid else (), centers))
+                                            rbf.packed_levels(), centers))
 
     def to_dict(self) -> dict:
         """The design's :meth:`FiniteTimeDesign.to_dict` with ``"kind": "finite-time"``."""

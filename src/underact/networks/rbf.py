@@ -19,7 +19,7 @@ import numpy as np
 
 from ..parts import hook
 
-__all__ = ["RBFNetwork", "grid_centers", "rbf_features_nb", "rbf_weighted_nb",
+__all__ = ["RBFNetwork", "grid_centers", "grid_step", "rbf_features_nb", "rbf_weighted_nb",
            "grid_scratch_size", "GAUSS_FLOOR"]
 
 
@@ -29,6 +29,18 @@ def grid_centers(levels, n: int) -> np.ndarray:
     if levels.size == 0 or not np.all(np.isfinite(levels)):
         raise ValueError("rbf levels: need at least one finite level")
     return np.array(list(itertools.product(levels, repeat=n)), dtype=np.float64)
+
+
+def grid_step(levels) -> float:
+    """The step of equally spaced levels (l_k = l_0 + k step to within 4 ulp of the largest
+    level), else 0: the condition under which the compiled Gaussians factor per level."""
+    lv = np.asarray(levels, dtype=np.float64).ravel()
+    if lv.size < 2:
+        return 0.0
+    step = (lv[-1] - lv[0]) / (lv.size - 1)
+    even = lv[0] + step * np.arange(lv.size)
+    tol = 4.0 * np.spacing(np.max(np.abs(lv)))
+    return float(step) if step != 0.0 and np.all(np.abs(lv - even) <= tol) else 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +120,16 @@ class RBFNetwork:
         phi = np.exp(-d2 / self.sigma**2)
         return np.concatenate([phi, np.ones(z.shape[:-1] + (1,))], axis=-1)
 
+    def packed_levels(self) -> np.ndarray:
+        """What the compiled Gaussians read at ``p[o_levels:]``: the grid's levels, then
+        their step when they are equally spaced (0 otherwise) and exp(-2 step^2/sigma^2)
+        (see :func:`_grid_halves`); empty unless a grid."""
+        if not self.is_grid:
+            return np.zeros(0)
+        lv = np.asarray(self.levels, dtype=np.float64)
+        step = grid_step(lv)
+        return np.concatenate([lv, [step, math.exp(-2.0 * step * step / self.sigma**2)]])
+
     def to_dict(self) -> dict:
         """``centers``, ``sigma``, ``input_scale`` and ``levels`` (None unless a grid) as
         lists."""
@@ -155,13 +177,41 @@ def _grid_halves(z, p, o_scale, o_levels, nlev, inv_sigma2, s, o_g):
     """The Gaussians of grid centres, factored per coordinate (n K exponentials instead of
     K^n): the first n//2 coordinates' products A and the others' B, expanded separately in
     ``s[o_g:]``; returns (off_a, size_a, off_b, size_b). Feature a * size_b + b is
-    A[a] B[b] (itertools.product order)."""
+    A[a] B[b] (itertools.product order).
+
+    Equally spaced levels (``p[o_levels + nlev]`` = their step, else 0) take two
+    exponentials per coordinate, not one per level: with d_k = z/s - l_k,
+    exp(-d_{k+1}^2/sigma^2) = exp(-d_k^2/sigma^2) m_k, m_k = exp((2 d_0 - step) step/sigma^2)
+    q2^k and q2 = exp(-2 step^2/sigma^2) (``p[o_levels + nlev + 1]``). This holds while
+    the first and the last level's exponents are above GAUSS_FLOOR (then every Gaussian of
+    the row is a normal double); a coordinate further out takes one floored exponential per
+    level. The product rounds differently from one exponential per level, by about
+    (d_0^2 + k |2 d_0 step|)/sigma^2 units in the last place of the Gaussian (its
+    exponents are larger than the level's own); tests/networks/test_rbf_weighted.py holds
+    it to numpy's Gaussians within 1e-12 relative, as the direct ones."""
     n = z.shape[0]
+    step = p[o_levels + nlev]
+    q2 = p[o_levels + nlev + 1]
     for i in range(n):
         zs = z[i] * p[o_scale + i]
-        for lv in range(nlev):
-            d = zs - p[o_levels + lv]
-            s[o_g + i * nlev + lv] = math.exp(max(-d * d * inv_sigma2, GAUSS_FLOOR))
+        o = o_g + i * nlev
+        d0 = zs - p[o_levels]
+        dl = zs - p[o_levels + nlev - 1]
+        e0 = -d0 * d0 * inv_sigma2
+        if step != 0.0 and e0 >= GAUSS_FLOOR and -dl * dl * inv_sigma2 >= GAUSS_FLOOR:
+            g = math.exp(e0)
+            s[o] = g
+            m = math.exp((2.0 * d0 - step) * step * inv_sigma2)
+            g = g * m
+            s[o + 1] = g
+            for lv in range(2, nlev):
+                m = m * q2
+                g = g * m
+                s[o + lv] = g
+        else:
+            for lv in range(nlev):
+                d = zs - p[o_levels + lv]
+                s[o + lv] = math.exp(max(-d * d * inv_sigma2, GAUSS_FLOOR))
     h = n // 2
     off_a = o_g + n * nlev
     size_a = _expand(s, o_g, 0, h, nlev, s, off_a)
@@ -175,7 +225,8 @@ def rbf_features_nb(z, p, o_scale, o_levels, nlev, o_centers, n_centers, inv_sig
     """Compiled varpi_bar(z) of eq. (13) into s[0:M + 1] (the bias last); returns M.
 
     ``p[o_scale:o_scale + n]`` holds 1/input_scale; with grid centres (nlev > 0 levels at
-    ``p[o_levels:]``) the Gaussians factor per coordinate (:func:`_grid_halves`, work space
+    ``p[o_levels:]``, then their step and ratio: :meth:`RBFNetwork.packed_levels`) the
+    Gaussians factor per coordinate (:func:`_grid_halves`, work space
     ``s[o_g:]`` of n K + K^(n//2) + K^(n - n//2) values, :func:`grid_scratch_size`), then the
     features are A (outer) B in itertools.product order (the inner loop is contiguous).
     Otherwise ``p[o_centers:]`` holds the n_centers x n centres row by row. Offsets instead

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, NormalFormError
-from ..parts import Hooks, hook
+from ..parts import Hooks, hook, uniform
 from .base import AngleDomain
 
 __all__ = ["FlatOutputNormalForm"]
@@ -44,15 +44,15 @@ DOMAIN_LIMIT = math.pi / 2  # |q_u| < pi/2: where the normal form exists
 # packed layout: [r, k, index of q_a, index of q_u] (the velocities follow their angles)
 @hook
 def _in_domain(x, p):
-    return abs(x[int(p[3])]) < DOMAIN_LIMIT
+    return abs(x[uniform(int(p[3]))]) < DOMAIN_LIMIT
 
 
 @hook
 def _to_normal(x, p, z):
     r = p[0]
     k = p[1]
-    ia = int(p[2])
-    iu = int(p[3])
+    ia = uniform(int(p[2]))  # structural: the same in every run of a batch
+    iu = uniform(int(p[3]))
     qu = x[iu]
     qu_dot = x[iu + 1]
     z[0] = qu + r * x[ia]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import ConfigError, NormalFormError
-from ..parts import Hooks, hook
+from ..parts import Hooks, hook, uniform
 from .base import AngleDomain
 
 __all__ = ["ShapeVariableNormalForm", "DOMAIN_LIMIT", "chain_coefficients", "input_gain",
@@ -47,13 +47,13 @@ _normal_coordinates_nb = hook(_normal_coordinates_sc)
 # packed layout: [a, index of q_a, index of q_u] (the velocities follow their angles)
 @hook
 def _in_domain(x, p):
-    return abs(x[int(p[2])]) < DOMAIN_LIMIT
+    return abs(x[uniform(int(p[2]))]) < DOMAIN_LIMIT
 
 
 @hook
 def _to_normal(x, p, z):
-    ia = int(p[1])
-    iu = int(p[2])
+    ia = uniform(int(p[1]))  # structural: the same in every run of a batch
+    iu = uniform(int(p[2]))
     qu = x[iu]
     z1, z2, z3, z4 = _normal_coordinates_nb(x[ia], x[ia + 1], math.sin(qu), math.cos(qu), qu,
                                             x[iu + 1], p[0])

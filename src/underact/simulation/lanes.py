@@ -635,7 +635,28 @@ def _build_ops(W: int) -> dict:
     ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
     ops.update(_composite(W, ops))
     ops.update(_per_run_rows(W, ops))
+    if "log1p" in have:
+        ops["atanh"] = _atanh_log1p(ops)
     return ops
+
+
+def _atanh_log1p(ops: dict):
+    """atanh(x) = sign(x) log1p(2|x| / (1 - |x|)) / 2, glibc's own formula for its scalar
+    atanh, on libmvec's vector log1p: 0.67-0.84 of the time of libmvec's own vector atanh
+    on AVX2 (16-20 ns against 24; ``python benchmarks/power_cost.py``). |x| keeps the
+    argument of log1p away from -1, where its rounding would show; within 3 ulp of numpy's
+    arctanh over (-1, 1) (tests/simulation/test_lane_ops.py)."""
+    V_abs, V_mul, V_add, V_sub, V_div, V_log1p, V_lt, V_select, V_neg = (
+        ops["abs"], ops["mul"], ops["add"], ops["sub"], ops["div"], ops["log1p"], ops["lt"],
+        ops["select"], ops["neg"])
+
+    @numba.njit(_nrt=False)
+    def atanh(x):
+        t = V_abs(x)
+        r = V_mul(0.5, V_log1p(V_div(V_add(t, t), V_sub(1.0, t))))
+        return V_select(V_lt(x, 0.0), V_neg(r), r)
+
+    return atanh
 
 
 def _scalar_math(W: int, ops: dict, names: list) -> dict:
