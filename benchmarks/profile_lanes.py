@@ -22,7 +22,7 @@ from profile_kernel import timed_ns  # this directory is on sys.path when run as
 
 from underact.bench import _setup
 from underact.simulation import kernel as K
-from underact.simulation.lanes import lane_support
+from underact.simulation.lanes import BLOCK_VECTORS, lane_support
 from underact.simulation.simulate import simulate
 
 N = 200_000
@@ -100,11 +100,20 @@ def _timed(f, *args) -> float:
 
 
 def main() -> int:
+    import argparse
+
     support = lane_support()
     if not support.available:
         print(f"no lane path here: {support.reason}")
         return 1
-    W = support.width
+    lanes = support.width
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vectors", type=int, default=BLOCK_VECTORS[lanes], choices=(1, 2),
+                    help=f"vectors of {lanes} runs per block (the engine's: "
+                         f"{BLOCK_VECTORS[lanes]})")
+    vectors = ap.parse_args().vectors
+    BLOCK_VECTORS[lanes] = vectors  # this process only: the kernel built below uses it
+    W = lanes * vectors
     _, ctrl, plants, x0 = _setup(W, 0)
     captured = {}
 
@@ -116,7 +125,7 @@ def main() -> int:
 
     K.LANE_RUNNER = capture
     try:
-        simulate(plants, ctrl, x0, t_final=2e-4, dt=1e-4, lanes=W)
+        simulate(plants, ctrl, x0, t_final=2e-4, dt=1e-4, lanes=lanes)
     finally:
         K.LANE_RUNNER = None
     lk = captured["kernel"]
@@ -165,7 +174,8 @@ def main() -> int:
         best = min(best, time.perf_counter() - t0)
     rows.append((f"full RK4 step, {XL.shape[1]} states", best / steps * 1e9))
     del args
-    print(f"lane path, {W} runs per vector ({support.isa}), one thread:")
+    print(f"lane path, {lanes} runs per vector ({support.isa}), {vectors} vector(s) per block "
+          f"of {W} runs, one thread:")
     print(f"{'part':46s} {'ns per call':>12s} {'ns per run':>11s}")
     for name, ns in rows:
         print(f"{name:46s} {ns:12.1f} {ns / W:11.1f}")

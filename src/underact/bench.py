@@ -289,13 +289,15 @@ def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=prin
 
 def _step_operations(plants, ctrl, x0, dt: float, width: int) -> dict:
     """FLOPs and math calls per run and RK4 step, counted on the lane kernel's code run as
-    Python (20 steps of one block)."""
+    Python (20 steps of one full block: an operation counts once per lane of the block)."""
+    from .simulation.lanes import block_width
     from .simulation.opcount import count_operations
 
     n = 20
+    blk = block_width(width)
     with count_operations() as c:
-        simulate(plants[:width], ctrl, x0[:width], t_final=n * dt, dt=dt, lanes=width)
-    per = width * n
+        simulate(plants[:blk], ctrl, x0[:blk], t_final=n * dt, dt=dt, lanes=width)
+    per = blk * n
     return {"flops_per_step": c.flops / per,
             "math_calls_per_step": {k: v / per for k, v in sorted(c.math_calls.items())},
             "note": "counted per run and RK4 step (one FMA = 2 FLOPs; a math call is not "
@@ -334,7 +336,7 @@ def run_benchmark(*, runs: int = 1000, t_final: float = 10.0, dt: float = 1e-4,
 
 
 def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, envs, log) -> dict:
-    from .simulation.lanes import fp64_peak
+    from .simulation.lanes import block_width, fp64_peak
 
     nominal, ctrl, plants, x0 = _setup(runs, seed)
     paths = [("engine-lanes", width)] if width > 1 else []
@@ -395,7 +397,8 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, envs, log) -
                    f"numba {_numba_version()}",
         "runs": runs, "t_final": t_final, "dt": dt, "wall_cap_s": wall_cap, "seed": seed,
         "threads": threads,
-        "path": ({"lanes": width, "isa": support.isa, "library": support.library,
+        "path": ({"lanes": width, "block": block_width(width), "isa": support.isa,
+                  "library": support.library,
                   "lane_by_lane": lane_kernel.get("lane_fallbacks", [])}
                  if width > 1 else {"lanes": 1, "reason": support.reason or "asked for"}),
         "lane_speedup": (results[0].step_runs_per_s / results[1].step_runs_per_s
@@ -470,8 +473,10 @@ def format_report(report: dict) -> str:
     path = report["path"]
     if path["lanes"] > 1:
         fb = path["lane_by_lane"]
-        path_txt = (f"lanes, {path['lanes']} runs per vector ({path['isa']}, vector math from "
-                    f"{path['library']}); lane by lane: {', '.join(fb) if fb else 'nothing'}")
+        blk = path.get("block", path["lanes"])  # reports before blocks of two vectors
+        path_txt = (f"lanes, {path['lanes']} runs per vector, {blk} per block ({path['isa']}, "
+                    f"vector math from {path['library']}); lane by lane: "
+                    f"{', '.join(fb) if fb else 'nothing'}")
     else:
         path_txt = f"scalar ({path['reason']})"
     lines = [f"machine: {report['machine']}; {report['threads']} threads",

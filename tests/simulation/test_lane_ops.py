@@ -11,7 +11,23 @@ import pytest
 
 from underact.simulation.lanes import MATH_FUNCTIONS, lane_ops, lane_support
 
-WIDTHS = [pytest.param(w, id=f"lanes{w}") for w in lane_support().widths]
+
+class Block(int):
+    """Runs per block (an int, for the arrays' shapes) of ``vectors`` vectors of ``lanes``
+    runs: every operation is checked on one vector and on the AVX2 path's block of two."""
+
+    def __new__(cls, lanes: int, vectors: int):
+        b = super().__new__(cls, lanes * vectors)
+        b.lanes, b.vectors = lanes, vectors
+        return b
+
+
+def block_ops(b: Block) -> dict:
+    return lane_ops(b.lanes, b.vectors)
+
+
+WIDTHS = [pytest.param(Block(w, v), id=f"lanes{w}" + (f"x{v}" if v > 1 else ""))
+          for w in lane_support().widths for v in (1, 2)]
 pytestmark = [pytest.mark.engine_path,
               pytest.mark.skipif(not WIDTHS, reason=f"no lane path here: "
                                                     f"{lane_support().reason}")]
@@ -30,7 +46,7 @@ def rows(width):
 
 def run2(width, op, to_float=False):
     """op on the rows of x and y, stored lane by lane (masks as 1.0 / 0.0)."""
-    ops = lane_ops(width)
+    ops = block_ops(width)
     load, store, tofloat = ops["load"], ops["mstore"], ops["tofloat"]
     if to_float:
         @numba.njit
@@ -49,7 +65,7 @@ def run2(width, op, to_float=False):
 
 
 def run1(width, op, to_float=False):
-    ops = lane_ops(width)
+    ops = block_ops(width)
     load, store, tofloat = ops["load"], ops["mstore"], ops["tofloat"]
     if to_float:
         @numba.njit
@@ -80,7 +96,7 @@ UNARY = {"neg": np.negative, "abs": np.abs, "sqrt": np.sqrt, "floor": np.floor,
 @pytest.mark.parametrize("width", WIDTHS)
 @pytest.mark.parametrize("name", list(BINARY))
 def test_arithmetic(width, name):
-    x, y, out = run2(width, lane_ops(width)[name])
+    x, y, out = run2(width, block_ops(width)[name])
     with np.errstate(all="ignore"):
         want = BINARY[name](x, y)
     # fast-math 'arcp' may turn x / y into x * (1 / y): one rounding more
@@ -90,21 +106,21 @@ def test_arithmetic(width, name):
 @pytest.mark.parametrize("width", WIDTHS)
 @pytest.mark.parametrize("name", list(COMPARE))
 def test_comparisons(width, name):
-    x, y, out = run2(width, lane_ops(width)[name], to_float=True)
+    x, y, out = run2(width, block_ops(width)[name], to_float=True)
     np.testing.assert_array_equal(out, COMPARE[name](x, y).astype(float))
 
 
 @pytest.mark.parametrize("width", WIDTHS)
 @pytest.mark.parametrize("name", list(UNARY))
 def test_unary(width, name):
-    x, out = run1(width, lane_ops(width)[name])
+    x, out = run1(width, block_ops(width)[name])
     with np.errstate(all="ignore"):
         np.testing.assert_array_equal(out, UNARY[name](x))
 
 
 @pytest.mark.parametrize("width", WIDTHS)
 def test_isfinite_and_truth(width):
-    ops = lane_ops(width)
+    ops = block_ops(width)
     x, out = run1(width, ops["isfinite"], to_float=True)
     np.testing.assert_array_equal(out, np.isfinite(x).astype(float))
     x, out = run1(width, ops["tomask"], to_float=True)  # Python's bool(x): nan is true
@@ -119,7 +135,7 @@ def test_vector_math_against_numpy(width, name):
     ref = {"pow": np.power, "atan2": np.arctan2, "hypot": np.hypot, "atanh": np.arctanh,
            "asinh": np.arcsinh, "acosh": np.arccosh, "atan": np.arctan, "asin": np.arcsin,
            "acos": np.arccos}.get(name, getattr(np, name, None))
-    ops = lane_ops(width)
+    ops = block_ops(width)
     op, load, store = ops[name], ops["load"], ops["mstore"]
     xs = np.linspace(-0.95, 0.95, 4 * width).reshape(-1, width)
     if name in ("log", "log2", "log10", "acosh"):
@@ -152,7 +168,7 @@ def test_atanh_over_its_whole_domain(width):
     over (-1, 1), within 3 ulp of the value even next to -1 and 1 (where the normal form's
     artanh(sin q_u) goes as q_u nears pi/2) and for tiny x; atanh(+-1) = +-inf, nan outside
     [-1, 1] and for nan."""
-    ops = lane_ops(width)
+    ops = block_ops(width)
     op, load, store = ops["atanh"], ops["load"], ops["mstore"]
     rng = np.random.default_rng(5)
     inner = np.concatenate([rng.uniform(-1, 1, 4000), 1 - np.logspace(-15, -1, 200),
@@ -178,7 +194,7 @@ def test_atanh_over_its_whole_domain(width):
 
 @pytest.mark.parametrize("width", WIDTHS)
 def test_masks_select_and_reductions(width):
-    ops = lane_ops(width)
+    ops = block_ops(width)
     load, store, tofloat, tomask = ops["load"], ops["mstore"], ops["tofloat"], ops["tomask"]
     mnot, mand, mor, mandnot = ops["mnot"], ops["mand"], ops["mor"], ops["mandnot"]
     select, vany, first = ops["select"], ops["any"], ops["first"]

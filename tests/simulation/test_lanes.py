@@ -114,6 +114,41 @@ def test_a_run_alone_in_its_lanes_repeats_its_batch_row_bit_for_bit(bench_loop):
         assert (np.isnan(x) and np.isnan(y)) or x == y, c
 
 
+@pytest.mark.slow  # two kernels compiled afresh: about a minute
+@pytest.mark.skipif(4 not in L.lane_support().widths, reason="no 4-wide (AVX2) vector math")
+@pytest.mark.parametrize("combo", ["bench", "pendulum"])
+def test_the_avx2_path_gives_the_same_bits_in_blocks_of_one_or_two_vectors(
+        combo, monkeypatch, tmp_path, bench_loop, qube, qube_entry, tuned):
+    """The AVX2 path runs blocks of two 4-wide vectors (L.BLOCK_VECTORS): every lane
+    computes the same operations as in a block of one vector, so trajectories, inputs and
+    metrics are equal bit for bit; the bench loop's 11 runs are blocks 8 + 3 against
+    4 + 4 + 3, the pendulum combination (estimator of a, saturation, delayed hold, pulses)
+    a half-filled block against a full one. Both kernels are compiled here, in a fresh
+    cache: a kernel loaded from the cache may differ from a freshly compiled one in the last
+    bits (docs/numerics.md), which the pendulum's hold amplifies."""
+    monkeypatch.setenv("UNDERACT_CACHE_DIR", str(tmp_path))
+    if combo == "bench":
+        plants, ctrl, x0 = bench_loop
+        kw = {}
+    else:
+        plants, ctrl, x0, kw = _pendulum_combo(qube, qube_entry, tuned)
+    kw |= dict(t_final=0.6, dt=1e-4, save_every=10, lanes=4)
+    out = {}
+    for v in (1, 2):
+        monkeypatch.setitem(L.BLOCK_VECTORS, 4, v)
+        out[v] = ua.simulate(plants, ctrl, x0, **kw)
+    assert out[1].info["lanes"] == out[2].info["lanes"] == 4
+    assert out[1].info["lane_kernel"] != out[2].info["lane_kernel"]
+    for i in range(len(plants)):
+        a, b = out[1].run(i), out[2].run(i)
+        assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x), i
+        assert np.array_equal(a.u, b.u), i
+    da, db = out[1].to_pandas(), out[2].to_pandas()
+    num = [c for c in da.columns if da[c].dtype.kind == "f"]
+    assert len(num) > 5
+    np.testing.assert_array_equal(da[num].to_numpy(), db[num].to_numpy())
+
+
 def _pendulum_combo(qube, qube_entry, tuned):
     """The adaptive law with the estimator of a, a saturation, a delayed hold, pulses."""
     plants = random_plants(qube, W, spread=0.1, seed=5)

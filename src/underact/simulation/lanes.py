@@ -187,30 +187,70 @@ def _isa(width: int) -> str:
     return "e" if width == 8 else "d"
 
 
+# The engine runs a block of runs per call of a lane function: on the AVX2 path two 4-wide
+# vectors (8 runs), on the AVX-512 path one 8-wide vector. The AVX2 path's code is latency-
+# bound (chains of libmvec calls, of multiply-adds through the law): two independent vectors
+# per instruction give the core twice the work to overlap, and the per-run time of a full RK4
+# step fell from 611 to 502 ns (benchmarks/profile_lanes.py, docs/engine.md). Each lane
+# computes the same operations either way: the bits are those of one vector per block
+# (tests/simulation/test_lanes.py).
+BLOCK_VECTORS = {4: 2, 8: 1}
+
+
+def block_width(lanes: int) -> int:
+    """Runs per block of the lane path of ``lanes`` runs per vector (8 on both paths)."""
+    return lanes * BLOCK_VECTORS[lanes]
+
+
 # --- the operations ----------------------------------------------------------------------------
-_OPS: dict[int, dict] = {}
+_OPS: dict[tuple, dict] = {}
 
 
-def lane_ops(width: int) -> dict:
-    """The lane operations for vectors of ``width`` runs: name -> numba intrinsic or njit
-    function, to be injected as globals ``V_<name>`` of a generated module."""
-    if width not in _OPS:
-        _OPS[width] = _build_ops(width)
-    return _OPS[width]
+def lane_ops(width: int, vectors: int = 1) -> dict:
+    """The lane operations on blocks of ``vectors`` vectors of ``width`` runs (the ISA of the
+    path of ``width``: 4 AVX2, 8 AVX-512): name -> numba intrinsic or njit function, to be
+    injected as globals ``V_<name>`` of a generated module. A block of two vectors is one
+    LLVM vector of 2 width doubles, its math two calls of libmvec's width-wide functions."""
+    if vectors not in (1, 2):
+        raise ValueError(f"lanes: 1 or 2 vectors per block, got {vectors}")
+    if (width, vectors) not in _OPS:
+        _OPS[width, vectors] = _build_ops(width, vectors)
+    return _OPS[width, vectors]
 
 
 class _Ctx:
-    """What the code generation of every lane operation needs for vectors of W runs: the
-    numba and LLVM types, and the conversions of scalar arguments to vectors."""
+    """What the code generation of every lane operation needs for blocks of W runs (vectors
+    of ``sub`` runs each, the ISA's width): the numba and LLVM types, and the conversions of
+    scalar arguments to vectors."""
 
-    def __init__(self, W: int):
+    def __init__(self, W: int, sub: int | None = None):
         self.W = W
+        self.sub = sub or W
+        self.isa = _isa(self.sub)
         self.vty, self.mty = LaneVec(W), LaneMask(W)
         self.dbl = ir.DoubleType()
         self.llv = ir.VectorType(self.dbl, W)
         self.llm = ir.VectorType(ir.IntType(1), W)
         self.iw = ir.IntType(W)
         self.ones = ir.Constant(self.llm, [1] * W)
+        self.llsub = ir.VectorType(self.dbl, self.sub)
+
+    def split(self, builder, x) -> list:
+        """A block's vector as its ISA-wide vectors (itself for one vector per block)."""
+        if self.W == self.sub:
+            return [x]
+        i32 = ir.IntType(32)
+        return [builder.shuffle_vector(x, x, ir.Constant(ir.VectorType(i32, self.sub),
+                                                         list(range(k, k + self.sub))))
+                for k in range(0, self.W, self.sub)]
+
+    def join(self, builder, parts: list):
+        """The inverse of :meth:`split` for two vectors (or one)."""
+        if len(parts) == 1:
+            return parts[0]
+        lo, hi = parts
+        return builder.shuffle_vector(lo, hi, ir.Constant(ir.VectorType(ir.IntType(32), self.W),
+                                                          list(range(self.W))))
 
     def _broadcast(self, builder, vec_ty, val):
         vec = ir.Constant(vec_ty, ir.Undefined)
@@ -573,12 +613,13 @@ def _mstore(c: _Ctx):
             ptr = c.row_pointer(context, builder, sig.args[0], args[0], row_)
             v = c.splat(builder, args[2], sig.args[2])
             mk = c.msplat(builder, args[3], sig.args[3])
-            if c.W == 4:  # AVX2: load the row, blend, store it whole
+            if c.isa == "d":  # AVX2: load the row, blend, store it whole
                 old = builder.load(ptr, align=8)
                 # an empty asm hides that old is the row itself, or LLVM folds the blend
-                # and the store back into the slow masked store
-                old = builder.asm(ir.FunctionType(c.llv, [c.llv]), "", "=x,0", [old],
-                                  side_effect=False)
+                # and the store back into the slow masked store (one per 4-wide register)
+                old = c.join(builder, [builder.asm(ir.FunctionType(c.llsub, [c.llsub]), "",
+                                                   "=x,0", [h], side_effect=False)
+                                       for h in c.split(builder, old)])
                 builder.store(builder.select(mk, v, old), ptr, align=8)
             else:  # AVX-512: a masked store is one fast instruction
                 fnty = ir.FunctionType(ir.VoidType(), [c.llv, c.llv.as_pointer(),
@@ -593,13 +634,16 @@ def _mstore(c: _Ctx):
 
 def _vector_math(c: _Ctx, isa: str, name: str, nargs: int):
     """libmvec's vector ``name`` (the symbol of this ISA and width)."""
-    sym = _variant(isa, c.W, name)
+    sym = _variant(isa, c.sub, name)
 
     def codegen(context, builder, sig, llargs):
         xs = [c.splat(builder, v, t) for v, t in zip(llargs, sig.args, strict=True)]
         fn = cgutils.get_or_insert_function(builder.module,
-                                            ir.FunctionType(c.llv, [c.llv] * nargs), sym)
-        return builder.call(fn, xs)
+                                            ir.FunctionType(c.llsub, [c.llsub] * nargs), sym)
+        if c.W == c.sub:
+            return builder.call(fn, xs)
+        parts = zip(*(c.split(builder, x) for x in xs), strict=True)  # one call per vector
+        return c.join(builder, [builder.call(fn, list(p)) for p in parts])
 
     if nargs == 1:
         @intrinsic
@@ -612,15 +656,16 @@ def _vector_math(c: _Ctx, isa: str, name: str, nargs: int):
     return op
 
 
-def _build_ops(W: int) -> dict:
-    """Every lane operation for vectors of W runs, from the registry's tables: each family's
-    factory once per entry, then libmvec's vector math (or lane by lane where libmvec lacks
-    a function) and the composite operations."""
+def _build_ops(width: int, vectors: int = 1) -> dict:
+    """Every lane operation for blocks of ``vectors`` vectors of ``width`` runs, from the
+    registry's tables: each family's factory once per entry, then libmvec's vector math (or
+    lane by lane where libmvec lacks a function) and the composite operations."""
     support = lane_support()
-    if W not in support.widths:
-        raise ValueError(f"lanes: {W} runs per vector is not available here "
+    if width not in support.widths:
+        raise ValueError(f"lanes: {width} runs per vector is not available here "
                          f"({support.reason or 'widths ' + str(support.widths)})")
-    c = _Ctx(W)
+    c = _Ctx(width * vectors, width)
+    W = c.W
     ops: dict = {}
     ops.update({n: _binary(c, e) for n, e in _BINARY.items()})
     ops.update({n: _compare(c, o, ordered) for n, (o, ordered) in _COMPARE.items()})
@@ -630,7 +675,7 @@ def _build_ops(W: int) -> dict:
     ops.update({n: _reduce(c, e, r) for n, (e, r) in _REDUCE.items()})
     ops.update({n: _selector(c, *spec) for n, spec in _SELECT.items()})
     ops.update({n: make(c) for n, make in _SPECIAL.items()})
-    have, isa = _vector_functions(W), _isa(W)
+    have, isa = _vector_functions(width), _isa(width)
     ops.update({n: _vector_math(c, isa, n, k) for n, k in MATH_FUNCTIONS.items() if n in have})
     ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
     ops.update(_composite(W, ops))

@@ -442,8 +442,9 @@ def _run(loop: _Loop, pk: _Packed, *, lanes, progress: bool, label: str) -> _Out
     if width > 1:
         state = (X.copy(), D.copy(), ACC.copy())  # the start, for a rerun on the scalar path
         lk = K.build_lane_kernel(pk.spec, width)
-        n_blk = -(-B // width)
-        XL, DL, ACCL, PL = (_to_lanes(A, width, n_blk) for A in (X, D, ACC, P))
+        blk = lk.width  # runs per block: BLOCK_VECTORS vectors of width runs
+        n_blk = -(-B // blk)
+        XL, DL, ACCL, PL = (_to_lanes(A, blk, n_blk) for A in (X, D, ACC, P))
         NU = np.zeros((n_blk, 1))
         run_lanes = lk.run_lanes if K.LANE_RUNNER is None else K.LANE_RUNNER(lk)
 
@@ -459,7 +460,7 @@ def _run(loop: _Loop, pk: _Packed, *, lanes, progress: bool, label: str) -> _Out
     if width > 1:
         for A, AL in ((X, XL), (D, DL), (ACC, ACCL)):
             A[:] = _from_lanes(AL, B)
-        redo = np.flatnonzero(np.repeat(NU[:, 0] != 0.0, width)[:B])
+        redo = np.flatnonzero(np.repeat(NU[:, 0] != 0.0, blk)[:B])
         if redo.size:  # a block whose runs differ in a loop bound: the scalar path, from 0
             Xs, Ds, As = (a[redo] for a in state)  # fancy indexing: contiguous copies
             o_t, o_X, o_u, meta = (np.zeros_like(a[redo]) for a in (out_t, out_X, out_u, META))

@@ -38,13 +38,13 @@ def read_hook(py, *, source: str | None = None, globals_: dict | None = None):
 
 
 class _Shared:
-    """Every lane function generated in this process for one width, compiled once and
-    shared by every kernel that calls it (a hook's lane version does not depend on the
-    combination it sits in)."""
+    """Every lane function generated in this process for one width (and number of vectors
+    per block), compiled once and shared by every kernel that calls it (a hook's lane
+    version does not depend on the combination it sits in)."""
 
-    def __init__(self, width: int):
-        self.ns = {f"V_{k}": v for k, v in lane_ops(width).items()}
-        self.ns.update({"math": math, "W": width})
+    def __init__(self, width: int, vectors: int = 1):
+        self.ns = {f"V_{k}": v for k, v in lane_ops(width, vectors).items()}
+        self.ns.update({"math": math, "W": width * vectors})
         import numba
 
         self.ns["numba"] = numba
@@ -53,13 +53,13 @@ class _Shared:
         self.info: dict = {}  # name -> (source, fallbacks, vectorized, callees)
 
 
-_SHARED: dict[int, _Shared] = {}
+_SHARED: dict[tuple, _Shared] = {}
 
 
-def _shared(width: int) -> _Shared:
-    if width not in _SHARED:
-        _SHARED[width] = _Shared(width)
-    return _SHARED[width]
+def _shared(width: int, vectors: int) -> _Shared:
+    if (width, vectors) not in _SHARED:
+        _SHARED[width, vectors] = _Shared(width, vectors)
+    return _SHARED[width, vectors]
 
 
 def _plain(k):
@@ -84,12 +84,13 @@ class LaneModule:
     the same name (and the same kernel file) in every process."""
 
     width: int
+    vectors: int = 1  # vectors of ``width`` runs per block (the lane functions' W is the product)
     used: list = field(default_factory=list)  # names of the functions this kernel calls
     fallbacks: list = field(default_factory=list)  # "name: reason" of calls run lane by lane
     vectorized: list = field(default_factory=list)  # the hooks rewritten
 
     def __post_init__(self):
-        self.shared = _shared(self.width)
+        self.shared = _shared(self.width, self.vectors)
 
     @property
     def globals(self) -> dict:
@@ -138,7 +139,8 @@ class LaneModule:
         except Exception:
             del sh.functions[key]
             raise
-        lname = f"{base}__{_digest(src, kinds, None, self.width)}"  # None: the names as before
+        blk = self.width if self.vectors == 1 else f"{self.width}x{self.vectors}"
+        lname = f"{base}__{_digest(src, kinds, None, blk)}"  # None: the names as before
         src = src.replace(f"def {placeholder}(", f"def {lname}(")
         sh.functions[key] = (lname, ret, py)
         if lname not in sh.info:
