@@ -76,24 +76,13 @@ def lane_explog(n, p1, p2, p3):
 
 _ATANH = '''
 @numba.njit(fastmath=FASTMATH)
-def lane_mvec_atanh(n, c):
+def lane_{f}(n, c):
     acc = V_bc(0.0)
     for _ in range(n):
         x = V_add(V_mul(acc, 1e-300), c)
-        acc = V_add(acc, V_add(V_mvec_atanh(x), V_add(V_mvec_atanh(V_add(x, 0.01)),
-                                                      V_mvec_atanh(V_add(x, 0.02)))))
+        acc = V_add(acc, V_add(V_{f}(x), V_add(V_{f}(V_add(x, 0.01)), V_{f}(V_add(x, 0.02)))))
     return V_lane(acc, 0)
-
-
-@numba.njit(fastmath=FASTMATH)
-def lane_atanh(n, c):
-    acc = V_bc(0.0)
-    for _ in range(n):
-        x = V_add(V_mul(acc, 1e-300), c)
-        acc = V_add(acc, V_add(V_atanh(x), V_add(V_atanh(V_add(x, 0.01)),
-                                                 V_atanh(V_add(x, 0.02)))))
-    return V_lane(acc, 0)
-'''
+'''  # three independent atanh per iteration, for f = mvec_atanh (libmvec's) and atanh (ours)
 
 
 def main() -> int:
@@ -120,7 +109,8 @@ def main() -> int:
 
         g["V_mvec_atanh"] = L._vector_math(L._Ctx(support.width), L._isa(support.width),
                                            "atanh", 1)
-        exec(compile(_ATANH, "<power_cost atanh>", "exec"), g)
+        for f in ("mvec_atanh", "atanh"):
+            exec(compile(_ATANH.format(f=f), f"<power_cost {f}>", "exec"), g)
         a, b = _best_ns(g["lane_mvec_atanh"], 0.3, per=3), _best_ns(g["lane_atanh"], 0.3, per=3)
         print(f"{'lanes: atanh (ns per vector)':44s} {'libmvec':>9s} {'log1p form':>16s}")
         print(f"{'':44s} {a:9.1f} {b:16.1f} {b / a:6.2f}")
