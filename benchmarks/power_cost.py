@@ -13,10 +13,10 @@ libmvec's vector log1p (what the lanes use where libmvec has log1p).
 from __future__ import annotations
 
 import math
-import time
 
 import numba
 import numpy as np
+from profile_kernel import timed_ns  # this directory is on sys.path when run as a script
 
 from underact.parts import FASTMATH
 from underact.simulation.lanes import lane_ops, lane_support
@@ -25,13 +25,8 @@ N = 200_000
 
 
 def _best_ns(f, *args, per: int) -> float:
-    f(10, *args)
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        f(N, *args)
-        best = min(best, time.perf_counter() - t0)
-    return best / (N * per) * 1e9
+    """ns per call of a loop making ``per`` calls an iteration, best of five."""
+    return timed_ns(f, *args, n=N, repeats=5) / per
 
 
 @numba.njit(fastmath=FASTMATH)
@@ -107,8 +102,7 @@ def main() -> int:
     if support.available and "log1p" in support.vector_math and "atanh" in support.vector_math:
         from underact.simulation import lanes as L  # libmvec's own atanh, beside V_atanh
 
-        g["V_mvec_atanh"] = L._vector_math(L._Ctx(support.width), L._isa(support.width),
-                                           "atanh", 1)
+        g["V_mvec_atanh"] = L._vector_math(L._Ctx(support.width), "atanh", 1)
         for f in ("mvec_atanh", "atanh"):
             exec(compile(_ATANH.format(f=f), f"<power_cost {f}>", "exec"), g)
         a, b = _best_ns(g["lane_mvec_atanh"], 0.3, per=3), _best_ns(g["lane_atanh"], 0.3, per=3)

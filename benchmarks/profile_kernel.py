@@ -28,12 +28,12 @@ from underact.plants import RotaryPendulum
 N = 1_000_000
 
 
-def timed_ns(f, *args, n: int = N) -> float:
-    """ns per iteration of ``f(n, *args)`` (a compiled loop of n calls), best of three after
-    a warm-up (also used by profile_lanes.py)."""
+def timed_ns(f, *args, n: int = N, repeats: int = 3) -> float:
+    """ns per iteration of ``f(n, *args)`` (a compiled loop of n calls), best of ``repeats``
+    after a warm-up (also used by profile_lanes.py and power_cost.py)."""
     f(10, *args)
     best = math.inf
-    for _ in range(3):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         f(n, *args)
         best = min(best, time.perf_counter() - t0)

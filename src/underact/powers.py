@@ -84,8 +84,8 @@ def spow_nb(x, p):
 
     Branch-free: one power and two selects, so that its lane version
     (:mod:`underact.simulation.vectorize`) costs one vector power, not one per branch. The
-    power is exp(p log|x|): glibc's vector log and exp together take 0.59-0.66 of the time
-    of its vector pow, libm's scalar ones 0.92 of scalar pow's (AVX2,
+    power is exp(p log|x|): glibc's vector log and exp together take 0.55-0.66 of the time
+    of its vector pow, libm's scalar ones 0.86-0.95 of scalar pow's (AVX2,
     ``python benchmarks/power_cost.py``).
     The price is the rounding of p log|x|: a relative error of up to about |p log|x||
     units in the last place where pow rounds to within one (at most 6.4e-15 relative over

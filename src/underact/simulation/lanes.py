@@ -191,7 +191,8 @@ def _isa(width: int) -> str:
 # vectors (8 runs), on the AVX-512 path one 8-wide vector. The AVX2 path's code is latency-
 # bound (chains of libmvec calls, of multiply-adds through the law): two independent vectors
 # per instruction give the core twice the work to overlap, and the per-run time of a full RK4
-# step fell from 611 to 502 ns (benchmarks/profile_lanes.py, docs/engine.md). Each lane
+# step fell from 606-634 to 496-525 ns (benchmarks/profile_lanes.py --vectors 1 against the
+# default, docs/engine.md). Each lane
 # computes the same operations either way: the bits are those of one vector per block
 # (tests/simulation/test_lanes.py).
 BLOCK_VECTORS = {4: 2, 8: 1}
@@ -632,9 +633,9 @@ def _mstore(c: _Ctx):
     return mstore
 
 
-def _vector_math(c: _Ctx, isa: str, name: str, nargs: int):
-    """libmvec's vector ``name`` (the symbol of this ISA and width)."""
-    sym = _variant(isa, c.sub, name)
+def _vector_math(c: _Ctx, name: str, nargs: int):
+    """libmvec's vector ``name`` (the symbol of the block's ISA and vector width)."""
+    sym = _variant(c.isa, c.sub, name)
 
     def codegen(context, builder, sig, llargs):
         xs = [c.splat(builder, v, t) for v, t in zip(llargs, sig.args, strict=True)]
@@ -675,8 +676,8 @@ def _build_ops(width: int, vectors: int = 1) -> dict:
     ops.update({n: _reduce(c, e, r) for n, (e, r) in _REDUCE.items()})
     ops.update({n: _selector(c, *spec) for n, spec in _SELECT.items()})
     ops.update({n: make(c) for n, make in _SPECIAL.items()})
-    have, isa = _vector_functions(width), _isa(width)
-    ops.update({n: _vector_math(c, isa, n, k) for n, k in MATH_FUNCTIONS.items() if n in have})
+    have = _vector_functions(width)
+    ops.update({n: _vector_math(c, n, k) for n, k in MATH_FUNCTIONS.items() if n in have})
     ops.update(_scalar_math(W, ops, [n for n in MATH_FUNCTIONS if n not in ops]))
     ops.update(_composite(W, ops))
     ops.update(_per_run_rows(W, ops))
@@ -687,8 +688,8 @@ def _build_ops(width: int, vectors: int = 1) -> dict:
 
 def _atanh_log1p(ops: dict):
     """atanh(x) = sign(x) log1p(2|x| / (1 - |x|)) / 2, glibc's own formula for its scalar
-    atanh, on libmvec's vector log1p: 0.67-0.84 of the time of libmvec's own vector atanh
-    on AVX2 (16-20 ns against 24; ``python benchmarks/power_cost.py``). |x| keeps the
+    atanh, on libmvec's vector log1p: 0.62-0.84 of the time of libmvec's own vector atanh
+    on AVX2 (15-20 ns against 23-25; ``python benchmarks/power_cost.py``). |x| keeps the
     argument of log1p away from -1, where its rounding would show; within 3 ulp of numpy's
     arctanh over (-1, 1) (tests/simulation/test_lane_ops.py)."""
     V_abs, V_mul, V_add, V_sub, V_div, V_log1p, V_lt, V_select, V_neg = (
