@@ -9,7 +9,7 @@ import numba
 import numpy as np
 import pytest
 
-from underact.simulation.lanes import MATH_FUNCTIONS, lane_ops, lane_support
+from underact.simulation.lanes import MATH_FUNCTIONS, _build_ops, lane_ops, lane_support
 
 
 class Block(int):
@@ -193,8 +193,11 @@ def test_atanh_over_its_whole_domain(width):
 
 
 @pytest.mark.parametrize("width", WIDTHS)
-def test_masks_select_and_reductions(width):
-    ops = block_ops(width)
+@pytest.mark.parametrize("store", ["blend", "masked"])
+def test_masks_select_and_reductions(width, store):
+    """mstore both ways on every path: the AVX2 path's blend and the AVX-512 path's masked
+    store (on an AVX2 CPU LLVM lowers the latter to vmaskmovpd, so its branch runs here too)."""
+    ops = _build_ops(width.lanes, width.vectors, store)
     load, store, tofloat, tomask = ops["load"], ops["mstore"], ops["tofloat"], ops["tomask"]
     mnot, mand, mor, mandnot = ops["mnot"], ops["mand"], ops["mor"], ops["mandnot"]
     select, vany, first = ops["select"], ops["any"], ops["first"]

@@ -224,10 +224,15 @@ class _Ctx:
     of ``sub`` runs each, the ISA's width): the numba and LLVM types, and the conversions of
     scalar arguments to vectors."""
 
-    def __init__(self, W: int, sub: int | None = None):
+    def __init__(self, W: int, sub: int | None = None, store: str | None = None):
         self.W = W
         self.sub = sub or W
         self.isa = _isa(self.sub)
+        # how mstore writes the lanes of a mask: the ISA's fast way unless asked (the tests
+        # run the AVX-512 path's masked store on AVX2 CPUs too, where it lowers to vmaskmovpd)
+        self.store = store or ("blend" if self.isa == "d" else "masked")
+        if self.store not in ("blend", "masked"):
+            raise ValueError(f"lanes: store must be 'blend' or 'masked', got {store!r}")
         self.vty, self.mty = LaneVec(W), LaneMask(W)
         self.dbl = ir.DoubleType()
         self.llv = ir.VectorType(self.dbl, W)
@@ -614,7 +619,7 @@ def _mstore(c: _Ctx):
             ptr = c.row_pointer(context, builder, sig.args[0], args[0], row_)
             v = c.splat(builder, args[2], sig.args[2])
             mk = c.msplat(builder, args[3], sig.args[3])
-            if c.isa == "d":  # AVX2: load the row, blend, store it whole
+            if c.store == "blend":  # AVX2: load the row, blend, store it whole
                 old = builder.load(ptr, align=8)
                 # an empty asm hides that old is the row itself, or LLVM folds the blend
                 # and the store back into the slow masked store (one per 4-wide register)
@@ -622,7 +627,7 @@ def _mstore(c: _Ctx):
                                                    "=x,0", [h], side_effect=False)
                                        for h in c.split(builder, old)])
                 builder.store(builder.select(mk, v, old), ptr, align=8)
-            else:  # AVX-512: a masked store is one fast instruction
+            else:  # AVX-512: LLVM's masked store, one fast instruction there
                 fnty = ir.FunctionType(ir.VoidType(), [c.llv, c.llv.as_pointer(),
                                                        ir.IntType(32), c.llm])
                 fn = cgutils.get_or_insert_function(builder.module, fnty,
@@ -657,15 +662,16 @@ def _vector_math(c: _Ctx, name: str, nargs: int):
     return op
 
 
-def _build_ops(width: int, vectors: int = 1) -> dict:
+def _build_ops(width: int, vectors: int = 1, store: str | None = None) -> dict:
     """Every lane operation for blocks of ``vectors`` vectors of ``width`` runs, from the
     registry's tables: each family's factory once per entry, then libmvec's vector math (or
-    lane by lane where libmvec lacks a function) and the composite operations."""
+    lane by lane where libmvec lacks a function) and the composite operations. ``store``:
+    mstore's way, "blend" or "masked" (default: the ISA's, as :class:`_Ctx` says)."""
     support = lane_support()
     if width not in support.widths:
         raise ValueError(f"lanes: {width} runs per vector is not available here "
                          f"({support.reason or 'widths ' + str(support.widths)})")
-    c = _Ctx(width * vectors, width)
+    c = _Ctx(width * vectors, width, store)
     W = c.W
     ops: dict = {}
     ops.update({n: _binary(c, e) for n, e in _BINARY.items()})
