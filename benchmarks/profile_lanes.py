@@ -4,9 +4,10 @@ Builds the benchmark loop's lane kernel (qube-servo-2, tuned-nominal, 81 RBF nod
 widest lanes here), takes one block's real arrays from a short run, and times in a tight
 compiled loop, per call on W runs at once: the whole right-hand side (normal form + law +
 plant), the finite-time law alone (every lane live, and one lane retired: its masked stores
-take the other path), the normal form (with its domain check), the plant's
-right-hand side, the six observers' updates, one vector exp and pow; then one full RK4 step
-of the block. The same parts on the scalar path: ``python benchmarks/profile_kernel.py``.
+take the other path), the normal form (with its domain check), the plant's right-hand
+side, one vector exp and pow, the sine and cosine of one angle (what the plant and the
+normal form each compute of q_u); then one full RK4 step of the block. The same parts on
+the scalar path: ``python benchmarks/profile_kernel.py``.
 
     python benchmarks/profile_lanes.py
 """
@@ -81,6 +82,14 @@ def t_math(n):
         a = V_exp(V_mul(a, -0.5))
         b = V_pow(b, 0.9)
     return V_lane(V_add(a, b), 0)
+
+
+@numba.njit(_nrt=False)
+def t_trig(n):
+    a = V_bc(0.1)
+    for i in range(n):
+        a = V_add(V_sin(a), V_mul(V_cos(a), 1e-3))
+    return V_lane(a, 0)
 '''
 
 
@@ -158,7 +167,8 @@ def main() -> int:
             ("normal form z = T(x) and its domain", _timed(g["t_nf"], x, pnf, z, NU)),
             ("plant right-hand side (rotary pendulum)", _timed(g["t_plant"], x, pp, dX[:nx],
                                                                NU)),
-            ("exp + pow (one each, libmvec)", _timed(g["t_math"]))]
+            ("exp + pow (one each, libmvec)", _timed(g["t_math"])),
+            ("sin + cos of one angle (libmvec)", _timed(g["t_trig"]))]
     # one full RK4 step of the block, observers and checks included
     args = list(captured["args"])
     OT, OX, OU = np.zeros((W, 3)), np.zeros((W, 3, XL.shape[1])), np.zeros((W, 3))

@@ -379,20 +379,34 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
                                 views="\n".join(f"    {n} = {e}" for n, e in views),
                                 x_end=s.x_end)
     src += "\n".join(_rhs_lines(spec, s)) + "\n" + _loop_functions(spec, s, obs_views)
-    src += _NJIT + _loop_source()
+    src += _loop_source()
     return src + _TEMPLATE_BATCH.format(n_view=s.n_view), s
+
+
+# run_one is compiled into its callers (run_batch; the stepper's run_rows), never on its own
+# (the lane kernel's run_one the same way, into run_lanes). numba optimizes and generates the
+# machine code of every function it compiles, once for itself and again inside each caller:
+# run_one's own copy, which nothing calls, cost 1.5-2 s of LLVM time per kernel. Measured on
+# the second kernel of a process (the benchmark loop with a saturation added, its hooks
+# already compiled), in pairs run side by side on the two cores, swapped: 7.2-10.4 s against
+# 8.4-11.9 scalar, 7.6-11.5 against 9.8-11.2 on 4 lanes (7 of 8 pairs faster); on the
+# robustness suite's test fixture (7 kernels) no difference beyond this host's noise. The
+# bits are the same (trajectories and metrics of 64 runs of the benchmark loop, both paths),
+# and so is the run time (benchmarks/compare_commits.py: 1.00 lanes, 1.07 scalar).
+_NJIT_INLINE = "\n\n@njit(fastmath=_FM, _nrt=False, inline='always')\n"
 
 
 def _loop_source() -> str:
     """The text of the run loop's functions (underact.simulation.loop.LOOP_FUNCTIONS), each
-    compiled without reference counting."""
+    compiled without reference counting; run_one into its callers."""
     import inspect
     import textwrap
 
     from . import loop
 
-    return _NJIT.join(textwrap.dedent(inspect.getsource(getattr(loop, name)))
-                      for name in loop.LOOP_FUNCTIONS)
+    return "".join((_NJIT_INLINE if name == "run_one" else _NJIT)
+                   + textwrap.dedent(inspect.getsource(getattr(loop, name)))
+                   for name in loop.LOOP_FUNCTIONS)
 
 
 # the modules whose source shapes every generated kernel beside the hooks' own
@@ -554,7 +568,7 @@ def _lane_source(spec: KernelSpec, width: int, vectors: int):
     from .loop import WORK
 
     run_name, _ = mod.function(kern.namespace["run_one"], kinds, globals_=kern.namespace,
-                               work=WORK)
+                               work=WORK, inline=True)
     head = _LANE_HEAD.format(width=width, vectors=vectors, parts="; ".join(_part_names(spec)),
                              vectorized=", ".join(sorted(set(mod.vectorized))) or "-",
                              fallbacks="; ".join(mod.fallbacks) or "-",

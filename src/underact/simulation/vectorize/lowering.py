@@ -41,8 +41,9 @@ def _is_int_const(node) -> bool:
 
 class _Lowering:
     def __init__(self, mod: LaneModule, fdef: ast.FunctionDef, kinds: tuple, g: dict,
-                 lname: str, qualname: str, work: tuple = ()):
+                 lname: str, qualname: str, work: tuple = (), inline: bool = False):
         self.mod = mod
+        self.inline = inline
         self.fdef = split_reductions(fdef)  # sums over loops as four partial sums
         self.g = g
         self.lname = lname
@@ -240,7 +241,8 @@ class _Lowering:
         self.infer()
         sig = [f"{p}__in" if p in self.entry_uniform else p for p in self.params]
         head = f"def {self.lname}({', '.join(sig + ['_m', '_nu'])}):"
-        self.lines = [f"@numba.njit(fastmath={FASTMATH_SOURCE}, _nrt=False)", head,
+        inline = ", inline='always'" if self.inline else ""
+        self.lines = [f"@numba.njit(fastmath={FASTMATH_SOURCE}, _nrt=False{inline})", head,
                       f"    # lane version of {self.qualname} (generated)"]
         for name, k in sorted(self.kinds.items()):
             if name in self.params:

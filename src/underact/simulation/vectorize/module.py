@@ -112,14 +112,16 @@ class LaneModule:
 
     def function(self, func, kinds: tuple, *, source: str | None = None,
                  globals_: dict | None = None, name: str | None = None,
-                 work: tuple = ()):
+                 work: tuple = (), inline: bool = False):
         """The lane version of ``func`` (a numba dispatcher or Python function) for argument
         kinds ``kinds``: (its name, its return kind). ``work`` names lane-array arguments
         whose entries no lane reads once it has returned (work arrays): a store into one
-        outside any varying branch writes every lane, unmasked.
+        outside any varying branch writes every lane, unmasked. ``inline``: compiled into
+        its caller (numba's ``inline="always"``), never on its own (the kernel's run loop,
+        called from one place).
         Raises Unsupported."""
         py = getattr(func, "py_func", func)
-        key = (id(py), tuple(kinds), tuple(work))
+        key = (id(py), tuple(kinds), tuple(work), inline)
         sh = self.shared
         if key in sh.functions:
             lname, ret, _ = sh.functions[key]
@@ -134,7 +136,7 @@ class LaneModule:
         n_fb, n_used = len(self.fallbacks), len(self.used)
         try:
             low = _Lowering(self, fdef, tuple(kinds), g, placeholder, py.__qualname__,
-                            work=tuple(work))
+                            work=tuple(work), inline=inline)
             src, ret = low.generate()
         except Exception:
             del sh.functions[key]
