@@ -17,6 +17,9 @@ def _run(name: str) -> str:
     return p.stdout
 
 
+# a fresh process compiling its own kernels, 22-31 s: run by .ci/run among the slow checks
+# (and the site's gallery runs the example too)
+@pytest.mark.slow
 def test_custom_controller_element_and_observer():
     out = _run("custom_controller.py")
     m = re.search(r"chain-pd \(this file\)\s+settled (\d+)/40", out)
@@ -26,6 +29,7 @@ def test_custom_controller_element_and_observer():
     assert band and float(band.group(2)) > 0  # the element acted and the observer saw it
 
 
+@pytest.mark.slow  # likewise, 22-24 s
 def test_custom_plant():
     out = _run("custom_plant.py")
     assert re.search(r"tuned finite-time\s+settled True", out)

@@ -188,6 +188,7 @@ def _wheel_hardware_combo():
 
 
 @needs_lanes
+@pytest.mark.slow  # a kernel per path and combination, 15-26 s each: .ci/run, under every path
 @pytest.mark.parametrize("combo", ["pendulum", "cart", "hardware"])
 def test_every_part_runs_in_lanes_with_the_scalar_results(combo, qube, qube_entry, tuned):
     if combo == "pendulum":
@@ -231,6 +232,7 @@ def test_the_open_loop_runs_in_lanes(qube):
 
 
 @needs_lanes
+@pytest.mark.slow  # six kernels, 13-17 s: .ci/run, under every path
 def test_kernels_built_one_after_another_keep_their_own_parts(qube, tuned):
     """Lane functions are shared between kernels in a process: a kernel built after another
     one was collected must not get the other's right-hand side or observers."""
@@ -248,6 +250,7 @@ def test_kernels_built_one_after_another_keep_their_own_parts(qube, tuned):
 
 
 @needs_lanes
+@pytest.mark.slow  # two kernels, 17 s: .ci/run, under every path
 def test_a_block_whose_loop_bounds_differ_runs_on_the_scalar_path(qube, tuned):
     plants = random_plants(qube, W, spread=0.1, seed=8)
     dist = [_PaddedPulses(tuple((0.003, 0.02 * (k + 1), 0.01) for k in range(1 + i % 3)))
