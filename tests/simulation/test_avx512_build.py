@@ -7,29 +7,22 @@ Skylake-AVX512 target (numba's ``NUMBA_CPU_NAME``) and reads its assembly; nothi
 runs, so this says the path builds into 8-wide code, not that its results are right (that
 is ``UNDERACT_LANES=8 python -m pytest -m engine_path`` on an AVX-512 CPU)."""
 
-import ctypes
-import ctypes.util
 import json
 import os
-import platform
 import subprocess
 import sys
 
 import pytest
 
-from underact.simulation.lanes import MATH_FUNCTIONS, _variant
+from underact.simulation.lanes import MATH_FUNCTIONS, _libmvec_support, _variant
 
 SCRIPT = r'''
-import ctypes, ctypes.util, json, re
-import llvmlite.binding as llb
+import json, re
 import numba
 from underact.simulation import lanes as L
-path = ctypes.util.find_library("mvec") or "libmvec.so.1"
-lib = ctypes.CDLL(path)
-have = tuple(n for n in L.MATH_FUNCTIONS if hasattr(lib, L._variant("e", 8, n)))
-llb.load_library_permanently(path)
 # what lane_support() finds on an AVX-512 CPU (this one may lack it: the code only compiles)
-L._SUPPORT = L.LaneSupport(8, "", isa="AVX-512", library=path, vector_math=have, widths=(4, 8))
+L._SUPPORT = L._libmvec_support(8)
+assert L._SUPPORT.widths == (4, 8), L._SUPPORT.reason
 from underact.bench import _setup
 from underact.simulation import kernel as K
 from underact.simulation.simulate import simulate
@@ -64,18 +57,9 @@ print(json.dumps({
 '''
 
 
-def _libmvec_has_avx512() -> bool:
-    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
-        return False
-    try:
-        lib = ctypes.CDLL(ctypes.util.find_library("mvec") or "libmvec.so.1")
-    except OSError:
-        return False
-    return hasattr(lib, _variant("e", 8, "exp"))
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(not _libmvec_has_avx512(), reason="needs x86-64 Linux with glibc's libmvec")
+@pytest.mark.skipif(not _libmvec_support(8).available,
+                    reason="needs glibc's libmvec with its AVX-512 functions (x86-64 Linux)")
 def test_the_avx512_path_compiles_to_8_wide_code_on_every_machine(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "UNDERACT_LANES"}
     env.update(NUMBA_CPU_NAME="skylake-avx512", NUMBA_CPU_FEATURES="",

@@ -193,11 +193,11 @@ def test_atanh_over_its_whole_domain(width):
 
 
 @pytest.mark.parametrize("width", WIDTHS)
-@pytest.mark.parametrize("store", ["blend", "masked"])
-def test_masks_select_and_reductions(width, store):
+@pytest.mark.parametrize("way", ["blend", "masked"])
+def test_masks_select_and_reductions(width, way):
     """mstore both ways on every path: the AVX2 path's blend and the AVX-512 path's masked
     store (on an AVX2 CPU LLVM lowers the latter to vmaskmovpd, so its branch runs here too)."""
-    ops = _build_ops(width.lanes, width.vectors, store)
+    ops = _build_ops(width.lanes, width.vectors, way)
     load, store, tofloat, tomask = ops["load"], ops["mstore"], ops["tofloat"], ops["tomask"]
     mnot, mand, mor, mandnot = ops["mnot"], ops["mand"], ops["mor"], ops["mandnot"]
     select, vany, first = ops["select"], ops["any"], ops["first"]

@@ -156,11 +156,20 @@ def _probe_cpu(force_avx2: bool = False) -> LaneSupport:
 
     feats = llb.get_host_cpu_features()
     if feats.get("avx512f", False) and not force_avx2:
-        isa, width = "e", 8
-    elif feats.get("avx2", False) and feats.get("fma", False):
-        isa, width = "d", 4
-    else:
-        return LaneSupport(1, "the CPU has neither AVX-512 nor AVX2 with FMA")
+        return _libmvec_support(8)
+    if feats.get("avx2", False) and feats.get("fma", False):
+        return _libmvec_support(4)
+    return LaneSupport(1, "the CPU has neither AVX-512 nor AVX2 with FMA")
+
+
+def _libmvec_support(width: int) -> LaneSupport:
+    """The lane path of ``width`` runs per vector (4 AVX2, 8 AVX-512) as libmvec provides
+    it, whatever this CPU runs: its library loaded for the JIT. What :func:`lane_support`
+    returns once the CPU has the ISA; the tests build the AVX-512 path's code with it on
+    CPUs without one (tests/simulation/test_avx512_build.py)."""
+    import llvmlite.binding as llb
+
+    isa = _isa(width)
     path = ctypes.util.find_library("mvec") or "libmvec.so.1"
     try:
         lib = ctypes.CDLL(path)
