@@ -10,6 +10,7 @@ gym = pytest.importorskip("gymnasium")
 
 import underact as ua  # noqa: E402
 import underact.envs as ue  # noqa: E402
+from tests.conftest import ENGINE_PATHS  # noqa: E402
 from underact.controllers.files import make_controller  # noqa: E402
 from underact.errors import ConfigError  # noqa: E402
 
@@ -58,10 +59,16 @@ def test_one_step_is_the_engines_physics():
     assert np.abs(sol.y[:, -1] - x0).max() > 1e-4  # the action moved it
 
 
-def test_vector_env_equals_a_loop_of_single_ones():
+@pytest.mark.engine_path  # bit for bit on one path: .ci/run repeats it on each
+@pytest.mark.parametrize("lanes", ENGINE_PATHS)
+def test_vector_env_equals_a_loop_of_single_ones(lanes):
+    """On one engine path a sub-environment is the single environment bit for bit, whatever
+    the other rows of its block do (on a lane path a single one is a block of one row)."""
     n = 6
-    venv = gym.make_vec("underact/CartPole-v0", num_envs=n, vectorization_mode="vector_entry_point")
-    envs = [gym.make("underact/CartPole-v0") for _ in range(n)]
+    venv = gym.make_vec("underact/CartPole-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                        lanes=lanes)
+    assert venv.unwrapped.batch.engine.width == lanes
+    envs = [gym.make("underact/CartPole-v0", lanes=lanes) for _ in range(n)]
     obs, _ = venv.reset(seed=5)
     np.testing.assert_array_equal(obs, np.stack([e.reset(seed=5 + i)[0]
                                                  for i, e in enumerate(envs)]))
@@ -140,6 +147,8 @@ def test_bad_options_name_the_field():
         gym.make("underact/RotaryPendulum-v0", control_rate=333.0)
     with pytest.raises(ConfigError, match="delay"):
         gym.make("underact/RotaryPendulum-v0", delay=2)
+    with pytest.raises(ConfigError, match="lanes: must be None"):
+        gym.make("underact/RotaryPendulum-v0", lanes=3)
     with pytest.raises(ConfigError, match="motor, sensors"):
         gym.make("underact/InertiaWheel-v0", motor=True)
     with pytest.raises(ConfigError, match="noise_std"):

@@ -65,6 +65,7 @@ class _Batch:
     angle_limit: float
     u_max: float | None
     model: str | None
+    lanes: int | None = None
 
     def __post_init__(self):  # noqa: C901, PLR0912 (a flat list of independent field checks)
         from ..registry import plant_entry, plant_for
@@ -118,7 +119,8 @@ class _Batch:
                                   f"give the action's bound u_max")
         if not (math.isfinite(self.a_max) and self.a_max > 0):
             raise ConfigError(f"u_max: must be finite and > 0, got {self.a_max!r}")
-        self.engine = ExternalStepper(self.nominal_plant, elements, self.n, self.dt)
+        self.engine = ExternalStepper(self.nominal_plant, elements, self.n, self.dt,
+                                      lanes=self.lanes)
         if self.sensors:
             from ..sensors.lab import LabSensors
 
@@ -248,14 +250,14 @@ def make_batch(n: int, plant: str = "qube-servo-2", task: str = "balance", *,
                motor: bool = False, sensors: bool = False, noise_std: float = 0.0,
                delay: int = 0, damping: bool = False, uncertainty: float = 0.0,
                initial_spread: float = 0.1, angle_limit: float = 0.6, u_max=None,
-               model=None) -> _Batch:
+               model=None, lanes=None) -> _Batch:
     """The batch behind both environments (the keyword arguments are theirs)."""
     if max_episode_steps is None:
         max_episode_steps = EPISODE_STEPS
     return _Batch(int(n), plant, task, float(control_rate), float(dt), int(max_episode_steps),
                   bool(motor), bool(sensors), float(noise_std), int(delay), bool(damping),
                   float(uncertainty), float(initial_spread), float(angle_limit),
-                  None if u_max is None else float(u_max), model)
+                  None if u_max is None else float(u_max), model, lanes)
 
 
 class UnderactuatedEnv(gymnasium.Env):
