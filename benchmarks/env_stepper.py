@@ -3,13 +3,14 @@ hand-written RK4 of the same plant, side by side in one run.
 
     python benchmarks/env_stepper.py [--envs 1024] [--steps 200]
 
-Both integrate ``--envs`` rotary pendulums (qube-servo-2, nominal, input 0) over one control
+Each integrates ``--envs`` rotary pendulums (qube-servo-2, nominal, input 0) over one control
 period of the environments (20 RK4 substeps of 1e-4 s) per call, on numba's threads: the
 stepper (:class:`underact.simulation.stepper.ExternalStepper`, the engine's generic run loop
-over the plant's hook, as ``underact.envs`` runs it) and a plain ``prange`` loop with RK4
-written out over the plant's own closed-form accelerations (eq. 61), with nothing else: no
-finiteness checks, elements or meta row. Prints ms per call, ns per environment and substep
-on one thread, and the ratio.
+over the plant's hook, as ``underact.envs`` runs it) on the scalar path and on the lane path
+this CPU has (the default of an environment of at least one vector), and a plain ``prange``
+loop with RK4 written out over the plant's own closed-form accelerations (eq. 61), with
+nothing else: no finiteness checks, elements or meta row, scalar libm. Prints ms per call,
+ns per environment and substep on one thread, and the ratios to the hand loop.
 """
 
 import argparse
@@ -21,6 +22,7 @@ import numpy as np
 
 from underact.envs.core import make_batch
 from underact.plants.rotary_pendulum import pendulum_accelerations_sc as acc
+from underact.simulation.lanes import lane_support
 
 N_SUB, DT = 20, 1e-4
 
@@ -55,33 +57,41 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     args = ap.parse_args()
     n = args.envs
-    batch = make_batch(n)
-    rng = np.random.default_rng(0)
-    for i in range(n):
-        batch.reset_one(i, rng, None)
-    eng = batch.engine
+    paths = [1, *lane_support().widths[-1:]]  # scalar, and the widest lane path here
+    engines = {}
+    for w in paths:
+        batch = make_batch(n, lanes=w)
+        rng = np.random.default_rng(0)
+        for i in range(n):
+            batch.reset_one(i, rng, None)
+        engines[w] = batch.engine
     idx, zero = np.arange(n), np.zeros(n)
-    X0 = eng.X.copy()
-    P = np.ascontiguousarray(eng.P[:, :eng.n_p])
-    eng.step(idx, zero, np.zeros(n, np.int64), N_SUB)  # compile
+    X0 = engines[1].X.copy()
+    P = np.ascontiguousarray(engines[1].P[:, :engines[1].n_p])
+    for eng in engines.values():
+        eng.step(idx, zero, np.zeros(n, np.int64), N_SUB)  # compile
     hand_rk4(X0.copy(), P, N_SUB, DT)
     threads = numba.get_num_threads()
-    rows = []
-    for name in ("stepper", "hand RK4"):
+    rows = {}
+    names = {1: "stepper, scalar", **{w: f"stepper, {w} lanes" for w in paths[1:]}}
+    for name in [*names.values(), "hand RK4"]:
         X = X0.copy()
-        eng.X[:] = X0
+        eng = next((engines[w] for w, m in names.items() if m == name), None)
+        if eng is not None:
+            eng.X[:] = X0
         t0 = time.perf_counter()
         for r in range(args.steps):
-            if name == "stepper":
+            if eng is not None:
                 eng.step(idx, zero, np.full(n, (r + 1) * N_SUB, np.int64), N_SUB)
             else:
                 hand_rk4(X, P, N_SUB, DT)
         wall = (time.perf_counter() - t0) / args.steps
-        rows.append((name, wall))
-        print(f"{name:9s} {wall * 1e3:6.2f} ms per control period of {n} envs; "
+        rows[name] = wall
+        print(f"{name:18s} {wall * 1e3:6.2f} ms per control period of {n} envs; "
               f"{wall / n / N_SUB * 1e9 * threads:5.0f} ns per env and substep on one of "
               f"{threads} threads; {n / wall:.3g} env-steps/s")
-    print(f"stepper / hand RK4: {rows[0][1] / rows[1][1]:.2f}x the time")
+    for name in names.values():
+        print(f"{name} / hand RK4: {rows[name] / rows['hand RK4']:.2f}x the time")
 
 
 if __name__ == "__main__":

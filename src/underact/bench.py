@@ -250,12 +250,19 @@ def _yardstick(plants, ctrl, x0, *, t_final, dt, engine, log) -> MethodResult:
 BENCH_ENVS = ("underact/RotaryPendulum-v0", "underact/CartPole-v0")  # the balance tasks timed
 
 
-def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=print) -> list:
+def _path(width: int) -> str:
+    return "scalar path" if width == 1 else f"{width} lanes"
+
+
+def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, lanes=None,
+              log=print) -> list:
     """Env-steps per second of ``gymnasium.make_vec`` on the balance environments, as a
     reinforcement-learning user runs them: ``num_envs`` in ``sizes``, random actions (seeded,
     uniform over the action space), autoreset included, for about ``seconds`` each after one
     warm-up step (the compile). An env-step is one control period (1/500 s by default: 20
-    RK4 substeps of dt = 1e-4 s). An empty list where gymnasium is not installed."""
+    RK4 substeps of dt = 1e-4 s). ``lanes``: the engine path, as the environments take it
+    (None: automatic); each row says the path the stepper took (1: scalar). An empty list
+    where gymnasium is not installed."""
     try:
         import gymnasium
 
@@ -268,8 +275,9 @@ def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=prin
     for env_id in BENCH_ENVS:
         for n in sizes:
             env = gymnasium.make_vec(env_id, num_envs=int(n),
-                                     vectorization_mode="vector_entry_point")
+                                     vectorization_mode="vector_entry_point", lanes=lanes)
             env.reset(seed=seed)
+            width = env.unwrapped.batch.engine.width  # the engine path the stepper took
             rng = np.random.default_rng(seed)
             hi = env.single_action_space.high
             env.step(rng.uniform(-hi, hi, size=(n, 1)))
@@ -282,8 +290,9 @@ def env_rates(sizes=(64, 1024), *, seconds: float = 2.0, seed: int = 0, log=prin
             wall = time.perf_counter() - t0
             env.close()
             rows.append({"env": env_id, "num_envs": int(n), "steps": steps, "wall_s": wall,
-                         "env_steps_per_s": n * steps / wall, "episodes_ended": ended})
-            log(f"  {env_id} x {n}: {n * steps / wall:.3g} env-steps/s")
+                         "env_steps_per_s": n * steps / wall, "episodes_ended": ended,
+                         "lanes": width})
+            log(f"  {env_id} x {n}: {n * steps / wall:.3g} env-steps/s ({_path(width)})")
     return rows
 
 
@@ -420,7 +429,8 @@ def _run(runs, t_final, dt, wall_cap, seed, memory, width, support, envs, log) -
             for r in results if r.name in ("engine-lanes", "engine-scalar")}
     if envs:
         log("environments (gymnasium.make_vec, random actions) ...")
-        report["envs"] = env_rates(envs, seconds=min(2.0, wall_cap), seed=seed, log=log)
+        report["envs"] = env_rates(envs, seconds=min(2.0, wall_cap), seed=seed, lanes=width,
+                                   log=log)  # the engine rows' path
     if memory:
         log("memory of a 10 000-run batch ...")
         report["memory_10k_runs_mib"] = _memory_10k()
@@ -524,8 +534,8 @@ def format_report(report: dict) -> str:
                            for k, v in steal.items() if v is not None))
     for e in report.get("envs", []):
         lines.append(f"environment {e['env']} x {e['num_envs']}: {e['env_steps_per_s']:.3g} "
-                     f"env-steps/s (random actions, {e['episodes_ended']} episodes ended and "
-                     f"reset in {e['steps']} steps)")
+                     f"env-steps/s ({_path(e.get('lanes', 1))}; random actions, "
+                     f"{e['episodes_ended']} episodes ended and reset in {e['steps']} steps)")
     if "memory_10k_runs_mib" in report:
         lines.append(f"10 000 runs without trajectories: +{report['memory_10k_runs_mib']:.0f} MiB")
     return "\n".join(lines)
