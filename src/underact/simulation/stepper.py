@@ -136,18 +136,18 @@ def _blocks(idx, k0, W: int):
     (-1: an idle lane, only at a block's end), each row's own step, and the step its block
     runs from (0, or 1 for rows past their first step)."""
     first = k0 == 0
-    parts = []
-    for sel, ks in ((first, 0), (~first, 1)):
-        r, k = idx[sel], k0[sel]
-        nb = -(-r.size // W)
-        if nb == 0:
-            continue
-        R, Kr = np.full(nb * W, -1, np.int64), np.zeros(nb * W, np.int64)
-        R[:r.size], Kr[:r.size] = r, k
-        parts.append((R.reshape(nb, W), Kr.reshape(nb, W), np.full(nb, ks, np.int64)))
-    if not parts:
-        return (np.zeros((0, W), np.int64), np.zeros((0, W), np.int64), np.zeros(0, np.int64))
-    return tuple(np.concatenate(a) for a in zip(*parts, strict=True))
+    n0 = int(np.count_nonzero(first))
+    n1 = idx.size - n0
+    b0, b1 = -(-n0 // W), -(-n1 // W)
+    rows, k_rows = np.full((b0 + b1) * W, -1, np.int64), np.zeros((b0 + b1) * W, np.int64)
+    if n0 and n1:
+        rows[:n0], rows[b0 * W:b0 * W + n1] = idx[first], idx[~first]
+        k_rows[b0 * W:b0 * W + n1] = k0[~first]
+    else:  # one kind of row (the usual step): no selection
+        rows[:idx.size], k_rows[:idx.size] = idx, k0
+    k_block = np.zeros(b0 + b1, np.int64)
+    k_block[b0:] = 1
+    return rows.reshape(-1, W), k_rows.reshape(-1, W), k_block
 
 
 def _driver(kernel):
