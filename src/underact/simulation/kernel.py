@@ -195,7 +195,7 @@ _TEMPLATE_HEAD = '''\
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from underact.parts import STATUS_NONFINITE, STATUS_RUNNING, STATUS_STOPPED, finite_check
 from underact.simulation.loop import (META_DIV_TIME, META_N_SAVED, META_STATUS, META_STEPS,
@@ -228,6 +228,19 @@ def run_batch(X, D, ACC, P, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_X, O
     work = np.empty((5, nX))
     for b in range(b0, b1):
         run_one(X[b], D[b], ACC[b], P[b], LAY, k_start, k_end, dt, save_every, OUT_T[b],
+                OUT_X[b], OUT_U[b], META[b], S, work[0], work[1], work[2], work[3], work[4])
+
+
+@njit(nogil=True, fastmath=_FM, parallel=True, cache=True)
+def step_each(X, D, ACC, P, LAY, K0, n, dt, save_every, OUT_T, OUT_X, OUT_U, META, idx):
+    """run_one for each of the rows idx, row idx[j] from its own step K0[j] for n steps, on
+    numba's threads (the stepper, underact.simulation.stepper)."""
+    nX = X.shape[1]
+    for j in prange(idx.shape[0]):
+        b = idx[j]
+        S = np.empty(max(1, LAY[{n_view}]))
+        work = np.empty((5, nX))
+        run_one(X[b], D[b], ACC[b], P[b], LAY, K0[j], K0[j] + n, dt, save_every, OUT_T[b],
                 OUT_X[b], OUT_U[b], META[b], S, work[0], work[1], work[2], work[3], work[4])
 '''
 
@@ -383,7 +396,7 @@ def generate_source(spec: KernelSpec) -> tuple[str, Slots]:
     return src + _TEMPLATE_BATCH.format(n_view=s.n_view), s
 
 
-# run_one is compiled into its callers (run_batch; the stepper's run_rows), never on its own
+# run_one is compiled into its callers (run_batch, step_each), never on its own
 # (the lane kernel's run_one the same way, into run_lanes). numba optimizes and generates the
 # machine code of every function it compiles, once for itself and again inside each caller:
 # run_one's own copy, which nothing calls, cost 1.5-2 s of LLVM time per kernel. Measured on
@@ -424,6 +437,7 @@ class Kernel:
     """A built kernel: the compiled batch function and its LAY slot numbers."""
 
     run_batch: object
+    step_each: object  # run_one for rows, each from its own step (the stepper)
     slots: Slots
     key: str
     path: Path
@@ -485,7 +499,8 @@ def build_kernel(spec: KernelSpec) -> Kernel:
         path = cache_dir() / f"k_{key}.py"
         # the parts' compiled hooks, as the module's globals
         mod = _import_generated(path, src, f"underact_kernel_{key}", hooks)
-        kernel = Kernel(run_batch=mod.run_batch, slots=slots, key=key, path=path, source=src,
+        kernel = Kernel(run_batch=mod.run_batch, step_each=mod.step_each, slots=slots, key=key,
+                        path=path, source=src,
                         namespace=mod.__dict__)
         _BUILT[key] = kernel
         return kernel
@@ -501,7 +516,7 @@ import math
 
 import numpy as np
 import numba
-from numba import njit
+from numba import njit, prange
 
 _FM = {fastmath}
 
@@ -529,6 +544,52 @@ def run_lanes(XL, DL, ACCL, PL, LAY, k_start, k_end, dt, save_every, OUT_T, OUT_
             {run_one}(XL[blk], DL[blk], ACCL[blk], PL[blk], LAY, k_start, k_end, dt, save_every,
                       OUT_T[b0:b0 + nb], OUT_X[b0:b0 + nb], OUT_U[b0:b0 + nb], META[b0:b0 + nb],
                       S, work[0], work[1], work[2], work[3], work[4], m, NU[blk])
+
+
+@njit(nogil=True, fastmath=_FM, parallel=True, cache=True)
+def step_rows(X, D, ACC, P, LAY, ROWS, K_ROW, K_BLOCK, n, dt, save_every, OUT_T, OUT_X, OUT_U,
+              META, NU):
+    """run_lanes over blocks of rows of per-run tables (X, D, ACC, P, OUT_*, META: a row per
+    run), for the stepper (underact.simulation.stepper): block blk's rows ROWS[blk] (-1: an
+    idle lane, only at its end) gathered into lane tables, run from step K_BLOCK[blk] for n
+    steps and scattered back, each row's step count, failure time and last saved time
+    shifted to its own step K_ROW[blk, lane]. A block whose rows differ in a loop bound is
+    flagged in NU and left alone (the caller runs it on the scalar path)."""
+    nX, nS = X.shape[1], OUT_T.shape[1]
+    for blk in prange(ROWS.shape[0]):
+        XL, DL = np.empty((1, nX, W)), np.empty((1, D.shape[1], W))
+        AL, PL = np.empty((1, ACC.shape[1], W)), np.empty((1, P.shape[1], W))
+        OT, OX, OU = np.empty((W, nS)), np.empty((W, nS, nX)), np.empty((W, nS))
+        MT = np.empty((W, META.shape[1]))
+        nb = 0
+        for lane in range(W):
+            b = ROWS[blk, lane]
+            if b >= 0:
+                nb += 1
+            else:  # an idle lane: a copy of the block's first row, never active
+                b = ROWS[blk, 0]
+            XL[0, :, lane], DL[0, :, lane] = X[b], D[b]
+            AL[0, :, lane], PL[0, :, lane] = ACC[b], P[b]
+            OT[lane], OX[lane], OU[lane], MT[lane] = OUT_T[b], OUT_X[b], OUT_U[b], META[b]
+        ks = K_BLOCK[blk]
+        run_lanes(XL, DL, AL, PL, LAY, ks, ks + n, dt, save_every, OT, OX, OU, MT,
+                  NU[blk:blk + 1], nb, 0, 1)
+        if NU[blk, 0] != 0.0:
+            continue
+        for lane in range(nb):
+            b = ROWS[blk, lane]
+            ran = META[b, {status}] == 0.0
+            saved = META[b, {n_saved}]
+            X[b], D[b], ACC[b] = XL[0, :, lane], DL[0, :, lane], AL[0, :, lane]
+            OUT_T[b], OUT_X[b], OUT_U[b], META[b] = OT[lane], OX[lane], OU[lane], MT[lane]
+            if ran:  # run_one's k steps, a failed step's (k + 1) dt, its sample's k dt
+                steps = META[b, {steps}] + (K_ROW[blk, lane] - ks)
+                META[b, {steps}] = steps
+                if META[b, {status}] != 0.0:  # it ended in this call
+                    if META[b, {div_time}] != 0.0:
+                        META[b, {div_time}] = (steps + 1.0) * dt
+                    if META[b, {n_saved}] > saved:
+                        OUT_T[b, int(META[b, {n_saved}]) - 1] = steps * dt
 '''
 
 
@@ -539,6 +600,7 @@ class LaneKernel:
     vectorized (the rest runs lane by lane)."""
 
     run_lanes: object
+    step_rows: object  # run_lanes over blocks of per-run rows, each from its own step
     slots: Slots
     key: str
     path: Path
@@ -573,7 +635,8 @@ def _lane_source(spec: KernelSpec, width: int, vectors: int):
                              vectorized=", ".join(sorted(set(mod.vectorized))) or "-",
                              fallbacks="; ".join(mod.fallbacks) or "-",
                              fastmath=FASTMATH_SOURCE)
-    body = _LANE_BATCH.format(n_view=kern.slots.n_view, run_one=run_name)
+    body = _LANE_BATCH.format(n_view=kern.slots.n_view, run_one=run_name, status=META_STATUS,
+                              steps=META_STEPS, n_saved=META_N_SAVED, div_time=META_DIV_TIME)
     return head, body, mod, kern.slots
 
 
@@ -599,7 +662,8 @@ def build_lane_kernel(spec: KernelSpec, width: int) -> LaneKernel:
             return _BUILT_LANES[key]
         path = cache_dir() / f"kl_{key}.py"
         m = _import_generated(path, src, f"underact_lanes_{key}", {**mod.globals, **hooks})
-        kernel = LaneKernel(run_lanes=m.run_lanes, slots=slots, key=key, path=path, source=src,
+        kernel = LaneKernel(run_lanes=m.run_lanes, step_rows=m.step_rows, slots=slots, key=key,
+                            path=path, source=src,
                             width=width * vectors, vectorized=tuple(sorted(set(mod.vectorized))),
                             fallbacks=tuple(mod.fallbacks), body=body,
                             lane_source=lane_src, globals=dict(mod.globals))
