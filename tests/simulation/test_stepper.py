@@ -10,6 +10,7 @@ import pytest
 
 import underact as ua
 from underact.disturbances.sine import SineDisturbance
+from underact.elements.base import no_sample
 from underact.elements.dc_motor import DCMotor
 from underact.elements.external_input import ExternalInput
 from underact.elements.zero_order_hold import ZeroOrderHold
@@ -95,17 +96,12 @@ def _wobble_apply(t, u, x, c, d, p, dc):
     return u + s, 0.0
 
 
-@hook
-def _wobble_sample(k, t, u, x, c, d, p):
-    pass
-
-
 @dataclass(frozen=True)
 class _Wobble:
     """An element whose hook loops as many times as the plant's arm angle says (0-2): rows
     with different angles differ in the loop's bound."""
 
-    hooks = Hooks("element", {"sample": _wobble_sample, "apply": _wobble_apply})
+    hooks = Hooks("element", {"sample": no_sample, "apply": _wobble_apply})
     kind = "test-wobble"
     n_continuous = 0
     n_discrete = 0

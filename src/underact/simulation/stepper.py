@@ -16,8 +16,8 @@ of a block over the same step numbers, while each row has its own; so the lanes 
 only where no stepped part reads the step or the time (:func:`reads_time`), the plant's and
 elements' hooks of the library among them; then a row's path through the loop depends on
 its step only through ``k_start == 0`` (a run's first step), and the rows are blocked by
-that. The step counts,
-failure times and saved times in the tables are each row's own, on either path.
+that. The step counts, failure times and saved times in the tables are each row's own, on
+either path.
 """
 
 from __future__ import annotations
@@ -75,8 +75,9 @@ class ExternalStepper:
         self.out_X = np.zeros((n, 2, nx))
         self.META = np.zeros((n, K.N_META))
         width = engine_width(lanes, n)
-        timed = [h for h in (type(plant).hooks, *(type(e).hooks for e in els)) if reads_time(h)]
-        if width > 1 and timed:
+        timed = [] if width == 1 else [h for h in (type(plant).hooks, *(type(e).hooks for e in els))
+                                       if reads_time(h)]
+        if timed:
             if lanes is not None:
                 raise ConfigError(f"lanes: {lanes} runs per vector cannot step this plant: its "
                                   f"{timed[0].kind} reads the step or the time, and a block's "
@@ -112,10 +113,11 @@ class ExternalStepper:
                  _NEVER, self.out_t, self.out_X, self.out_u, self.META, flags)
         redo = flags[:, 0] != 0.0  # blocks whose rows differ in a loop bound, left alone
         if redo.any():
-            live = rows[redo] >= 0
+            again = rows[redo]
+            live = again >= 0
             self.kernel.step_each(self.X, self.D, self.ACC, self.P, self.LAY,
                                   k_rows[redo][live], n, self.dt, _NEVER, self.out_t,
-                                  self.out_X, self.out_u, self.META, rows[redo][live])
+                                  self.out_X, self.out_u, self.META, again[live])
             self.scalar_reruns += int(redo.sum())
 
 
